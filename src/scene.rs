@@ -1,0 +1,307 @@
+//! A prepared scene: strands and triangles held once, with hierarchies, answering per-point
+//! visibility queries; and what a shader needs from the faces.
+
+use crate::accel::{self, Cluster, Node};
+use crate::igloo::Layout;
+use crate::projection::Frame;
+use crate::strands::Strands;
+use crate::visibility::{
+    Options, PointKind, Query, Segment, ShadingPoint, Stats, Triangle, Workspace,
+};
+use crate::Error;
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// Size limits checked before anything is allocated for a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Limits {
+    /// Most strand vertices.
+    pub max_points: usize,
+    /// Most triangles.
+    pub max_triangles: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_points: 1 << 28,
+            max_triangles: 1 << 26,
+        }
+    }
+}
+
+/// Strands and opaque triangles prepared for visibility queries. Immutable once built, so one
+/// scene may serve any number of threads.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    segments: Vec<Segment>,
+    segment_strand: Vec<u32>,
+    segment_id: Vec<u32>,
+    segment_nodes: Vec<Node>,
+    clusters: Vec<Cluster>,
+    triangles: Vec<Triangle>,
+    triangle_nodes: Vec<Node>,
+}
+
+impl Scene {
+    /// Prepare a scene. Strands are validated ([`Strands::validate`]) and cut into segments;
+    /// segment ids are their order in `strands` (strand by strand).
+    pub fn new(strands: Strands, triangles: Vec<Triangle>) -> Result<Scene, Error> {
+        Self::with_limits(strands, triangles, Limits::default())
+    }
+
+    /// [`Scene::new`] with explicit size limits.
+    pub fn with_limits(
+        strands: Strands,
+        triangles: Vec<Triangle>,
+        limits: Limits,
+    ) -> Result<Scene, Error> {
+        if strands.points.len() > limits.max_points {
+            return Err(Error::invalid(format!(
+                "{} strand points exceed the limit of {}",
+                strands.points.len(),
+                limits.max_points
+            )));
+        }
+        if triangles.len() > limits.max_triangles {
+            return Err(Error::invalid(format!(
+                "{} triangles exceed the limit of {}",
+                triangles.len(),
+                limits.max_triangles
+            )));
+        }
+        strands.validate()?;
+        triangles.iter().try_for_each(Triangle::validate)?;
+        let (strand_of, segs): (Vec<u32>, Vec<Segment>) = strands.segments().unzip();
+        let boxes: Vec<(Vec3, Vec3)> = segs
+            .iter()
+            .map(|s| {
+                let r = Vec3::splat(s.width * 0.5);
+                (s.p0.min(s.p1) - r, s.p0.max(s.p1) + r)
+            })
+            .collect();
+        let (segment_nodes, order) = accel::build(&boxes);
+        let segments: Vec<Segment> = order.iter().map(|&i| segs[i as usize]).collect();
+        let segment_strand = order.iter().map(|&i| strand_of[i as usize]).collect();
+        let prims: Vec<(Vec3, f32, Vec3)> = segments
+            .iter()
+            .map(|s| {
+                let d = s.p1 - s.p0;
+                let l = d.length();
+                let dir = if l > 0.0 { d / l } else { Vec3::X };
+                ((s.p0 + s.p1) * 0.5, s.opacity * s.width * l, dir)
+            })
+            .collect();
+        let clusters = accel::clusters(&segment_nodes, &prims);
+        let tboxes: Vec<(Vec3, Vec3)> = triangles
+            .iter()
+            .map(|t| {
+                (
+                    t.v[0].min(t.v[1]).min(t.v[2]),
+                    t.v[0].max(t.v[1]).max(t.v[2]),
+                )
+            })
+            .collect();
+        let (triangle_nodes, torder) = accel::build(&tboxes);
+        Ok(Scene {
+            segments,
+            segment_strand,
+            segment_id: order,
+            segment_nodes,
+            clusters,
+            triangles: torder.iter().map(|&i| triangles[i as usize]).collect(),
+            triangle_nodes,
+        })
+    }
+
+    /// Number of segments.
+    pub fn segment_count(&self) -> usize {
+        self.segments.len()
+    }
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// Per-face visibility at one point, written to `out` (`F` values per hemisphere; the point's
+    /// frame is [`Frame::new`]`(position, axis, opts.seed, opts.rotate_frame)`).
+    pub fn visibility(
+        &self,
+        layout: &Layout,
+        point: ShadingPoint,
+        opts: &Options,
+        ws: &mut Workspace,
+        out: &mut [f32],
+    ) -> Result<Stats, Error> {
+        point.validate()?;
+        opts.validate()?;
+        let need = layout.face_count() * point.hemispheres();
+        if out.len() < need {
+            return Err(Error::BufferTooSmall {
+                need,
+                got: out.len(),
+            });
+        }
+        let mut stack = std::mem::take(&mut ws.stack);
+        let mut q = Query::new(layout, point, opts, ws);
+        let p = point.position;
+        let surface = point.kind == PointKind::Surface;
+        let max_d2 = opts.max_distance * opts.max_distance;
+        let culled =
+            |n: &Node| (surface && n.max_height(p, point.axis) <= 0.0) || n.distance_sq(p) > max_d2;
+
+        stack.clear();
+        if !self.triangle_nodes.is_empty() {
+            stack.push(0);
+        }
+        while let Some(ni) = stack.pop() {
+            let n = &self.triangle_nodes[ni as usize];
+            if culled(n) {
+                continue;
+            }
+            if n.is_leaf() {
+                for t in &self.triangles[n.first as usize..(n.first + n.count) as usize] {
+                    q.triangle(t);
+                }
+            } else {
+                stack.push(n.first + 1);
+                stack.push(n.first);
+            }
+        }
+        q.begin_strands();
+
+        let far = opts
+            .far_field
+            .map(|k| k * (std::f32::consts::TAU / layout.face_count() as f32).sqrt());
+        if !self.segment_nodes.is_empty() {
+            stack.push(0);
+        }
+        while let Some(ni) = stack.pop() {
+            let n = &self.segment_nodes[ni as usize];
+            if culled(n) {
+                continue;
+            }
+            if let Some(limit) = far {
+                let c = &self.clusters[ni as usize];
+                let d = (c.center - p).length();
+                if c.radius < limit * d && n.distance_sq(p) > 0.0 {
+                    q.cluster(c.center, c.radius, c.sigma, &c.tensor);
+                    continue;
+                }
+            }
+            if n.is_leaf() {
+                for i in n.first as usize..(n.first + n.count) as usize {
+                    q.segment(
+                        &self.segments[i],
+                        self.segment_strand[i],
+                        self.segment_id[i],
+                    );
+                }
+            } else {
+                stack.push(n.first + 1);
+                stack.push(n.first);
+            }
+        }
+        let stats = q.finish(&mut out[..need]);
+        ws.stack = stack;
+        Ok(stats)
+    }
+
+    /// Visibility at many points in parallel (rayon), `F * hemispheres` values per point laid
+    /// end to end in `out` (every point must have the same kind). Bit-identical for any thread
+    /// count: each point is computed alone, in a fixed order.
+    pub fn visibility_batch(
+        &self,
+        layout: &Layout,
+        points: &[ShadingPoint],
+        opts: &Options,
+        out: &mut [f32],
+    ) -> Result<Stats, Error> {
+        let Some(first) = points.first() else {
+            return Ok(Stats::default());
+        };
+        let per = layout.face_count() * first.hemispheres();
+        if points
+            .iter()
+            .any(|p| p.hemispheres() != first.hemispheres())
+        {
+            return Err(Error::invalid("a batch must hold points of one kind"));
+        }
+        if out.len() < per * points.len() {
+            return Err(Error::BufferTooSmall {
+                need: per * points.len(),
+                got: out.len(),
+            });
+        }
+        out[..per * points.len()]
+            .par_chunks_mut(per)
+            .zip(points.par_iter())
+            .map_init(Workspace::default, |ws, (o, p)| {
+                self.visibility(layout, *p, opts, ws, o)
+            })
+            .try_reduce(Stats::default, |a, b| {
+                Ok(Stats {
+                    segments: a.segments + b.segments,
+                    clusters: a.clusters + b.clusters,
+                    triangles: a.triangles + b.triangles,
+                })
+            })
+    }
+}
+
+/// A face as a shader sees it, in world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldFace {
+    /// Unit centre direction.
+    pub direction: Vec3,
+    /// Solid angle, steradians.
+    pub solid_angle: f32,
+    /// `∫ ω dω` over the face (world space): `n · vector_integral` is the face's cosine-weighted
+    /// solid angle for a unit normal `n` the face lies above.
+    pub vector_integral: Vec3,
+    /// `∫ sin(ω, axis) dω` over the face: the hair diffuse weight for a strand along the axis.
+    pub sine_integral: f32,
+}
+
+/// The faces at a point in world space, in the order of the visibility values (hemisphere 0,
+/// then hemisphere 1 for a strand point). `opts` must be those of the visibility query (its
+/// seed and frame rotation fix the frame).
+pub fn face_directions(layout: &Layout, point: ShadingPoint, opts: &Options) -> Vec<WorldFace> {
+    let frame = Frame::new(point.position, point.axis, opts.seed, opts.rotate_frame);
+    (0..point.hemispheres())
+        .flat_map(|h| {
+            layout.faces().iter().map(move |f| WorldFace {
+                direction: frame.to_world(f.direction, h),
+                solid_angle: f.solid_angle,
+                vector_integral: frame.to_world(f.vector_integral, h),
+                sine_integral: f.sine_integral,
+            })
+        })
+        .collect()
+}
+
+/// Ambient occlusion from per-face visibility: for a surface point the cosine-weighted mean
+/// visibility over its hemisphere (`(1/π) ∫ V cos θ dω`); for a strand point the mean weighted
+/// by the hair diffuse lobe `sin(ω, tangent)` over the sphere (`(1/π²) ∫ V sin dω`).
+pub fn ambient_occlusion(layout: &Layout, point: ShadingPoint, visibility: &[f32]) -> f32 {
+    let faces = layout.faces();
+    let f = faces.len();
+    match point.kind {
+        PointKind::Surface => {
+            visibility[..f]
+                .iter()
+                .zip(faces)
+                .map(|(v, g)| v * g.vector_integral.z)
+                .sum::<f32>()
+                / std::f32::consts::PI
+        }
+        PointKind::Strand { .. } => {
+            visibility[..2 * f]
+                .iter()
+                .zip(faces.iter().chain(faces))
+                .map(|(v, g)| v * g.sine_integral)
+                .sum::<f32>()
+                / (std::f32::consts::PI * std::f32::consts::PI)
+        }
+    }
+}

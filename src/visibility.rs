@@ -1,0 +1,783 @@
+//! §2.4 Per-face visibility at a shading point: how much of each igloo face's solid angle is
+//! left unblocked by strand segments and opaque triangles.
+//!
+//! # Models
+//! - [`Model::Calibrated`] (default): a strand segment is a thin cylinder of diameter `w` and
+//!   opacity `α`. It subtends, over the part of its line between angles `ψ1` and `ψ2` from the
+//!   perpendicular foot at distance `h`, the solid angle `W (sin ψ2 - sin ψ1)` with angular width
+//!   `W = 2 asin(min(1, w / 2h))` (`≈ w / h`, the thin-cylinder closed form). If it covers the
+//!   fraction `f` of a face, the face's visibility is multiplied by `1 - α min(1, f)`. A lone
+//!   opaque segment so removes exactly the solid angle it subtends, which is what a ray tracer
+//!   accumulating transmittance through strands measures.
+//! - [`Model::Paper`]: the paper's `δV = s / d` (with `s = strength · α · w · length` and `d` the
+//!   distance to the segment's midpoint), distributed over faces by coverage share and
+//!   subtracted; face visibility is clamped at zero.
+//!
+//! # Coverage
+//! - [`CoverageRule::Exact`] (default): each face receives the share of the segment's subtended
+//!   solid angle that falls inside it. A segment wider (in angle) than half a face is spread
+//!   over parallel sub-lines across its width, so near strands shadow every face they cover.
+//! - [`CoverageRule::Even`]: the paper's first simplifying assumption (§3): the segment's shadow
+//!   is split evenly among the faces it crosses.
+//!
+//! # Rules at the shading point
+//! - A point on a strand ignores every segment of its own strand ([`PointKind::Strand`]).
+//!   Other segments never produce a singularity: the angular width `W` saturates at π when the
+//!   point touches or is inside a segment's tube.
+//! - A surface point sees only its upper hemisphere: segment parts below the horizon are
+//!   dropped. A strand point sees both hemispheres around its axis.
+//! - Opaque triangles cover faces by the exact solid angle of their overlap; triangles facing away are culled unless two-sided (a closed
+//!   mesh's back faces hide behind its front faces). Strand coverage that lies behind a triangle
+//!   covering part of the same face is not counted.
+
+use crate::coverage::{polygon_coverage, walk_segment, Polygon};
+use crate::hash::{hash2, unit_float};
+use crate::igloo::Layout;
+use crate::projection::{clip_above, flip, project, unproject, Frame};
+use crate::Error;
+use glam::{Vec2, Vec3};
+
+/// A straight piece of a strand: a thin cylinder from `p0` to `p1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// First endpoint (world space).
+    pub p0: Vec3,
+    /// Second endpoint (world space).
+    pub p1: Vec3,
+    /// Diameter, in world units; `> 0`.
+    pub width: f32,
+    /// Opacity in `[0, 1]`: the fraction of light one crossing blocks.
+    pub opacity: f32,
+}
+
+impl Segment {
+    /// Check that the segment is finite with a positive width and an opacity in `[0, 1]`.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(self.p0.is_finite() && self.p1.is_finite()) {
+            return Err(Error::invalid("segment endpoint is NaN or infinite"));
+        }
+        if !(self.width > 0.0 && self.width.is_finite()) {
+            return Err(Error::invalid(format!(
+                "segment width must be finite and > 0, got {}",
+                self.width
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.opacity) {
+            return Err(Error::invalid(format!(
+                "segment opacity must be in [0, 1], got {}",
+                self.opacity
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// An opaque triangle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triangle {
+    /// Corners (world space). Counter-clockwise seen from the front.
+    pub v: [Vec3; 3],
+    /// Whether the back side occludes too. Closed meshes leave this off: their back faces lie
+    /// behind front faces and would count twice.
+    pub two_sided: bool,
+}
+
+impl Triangle {
+    /// Check that the corners are finite.
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.v.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(Error::invalid("triangle corner is NaN or infinite"))
+        }
+    }
+}
+
+/// What kind of point is being shaded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointKind {
+    /// A point on a surface: one hemisphere around the normal.
+    Surface,
+    /// A point on a strand: two hemispheres around the axis (any axis works; the strand tangent
+    /// makes the faces line up with the hair lobes). `strand` names the strand the point lies on,
+    /// whose segments are then ignored.
+    Strand {
+        /// The strand's id, if the point lies on one of the scene's strands.
+        strand: Option<u32>,
+    },
+}
+
+/// A shading point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShadingPoint {
+    /// Position (world space).
+    pub position: Vec3,
+    /// Unit surface normal, or strand axis.
+    pub axis: Vec3,
+    /// Surface or strand.
+    pub kind: PointKind,
+}
+
+impl ShadingPoint {
+    /// A surface point.
+    pub fn surface(position: Vec3, normal: Vec3) -> Self {
+        ShadingPoint {
+            position,
+            axis: normal,
+            kind: PointKind::Surface,
+        }
+    }
+    /// A point on a strand (`strand` = the id of the strand it lies on, if any).
+    pub fn strand(position: Vec3, tangent: Vec3, strand: Option<u32>) -> Self {
+        ShadingPoint {
+            position,
+            axis: tangent,
+            kind: PointKind::Strand { strand },
+        }
+    }
+    /// Hemispheres this point sees: 1 for a surface point, 2 for a strand point.
+    pub fn hemispheres(&self) -> usize {
+        match self.kind {
+            PointKind::Surface => 1,
+            PointKind::Strand { .. } => 2,
+        }
+    }
+    /// Check the position is finite and the axis is unit length (within 1e-3).
+    pub fn validate(&self) -> Result<(), Error> {
+        if !self.position.is_finite() {
+            return Err(Error::invalid("shading point position is NaN or infinite"));
+        }
+        let l = self.axis.length();
+        if !l.is_finite() || (l - 1.0).abs() > 1e-3 {
+            return Err(Error::invalid(format!(
+                "shading point normal/axis must be unit length, got length {l}"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// How a segment's shadow lowers a face's visibility.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Model {
+    /// Transmittance through thin cylinders; agrees with a ray tracer (the default).
+    #[default]
+    Calibrated,
+    /// The paper's `δV = s / d`, added and clamped.
+    Paper {
+        /// `s = strength · α · w · length`; units of 1/length.
+        strength: f32,
+    },
+}
+
+/// How a segment's shadow is shared among the faces it crosses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum CoverageRule {
+    /// By the solid angle that falls in each face (the default).
+    #[default]
+    Exact,
+    /// Evenly among the faces crossed (§3).
+    Even,
+}
+
+/// Options of a visibility query. `Default` gives the calibrated, exact, full computation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Options {
+    /// Visibility model.
+    pub model: Model,
+    /// Coverage rule.
+    pub coverage: CoverageRule,
+    /// §3 strand subsampling: keep this fraction `p` of strands (chosen by hashed strand id),
+    /// each weighted `1 / p`. `1` keeps all.
+    pub strand_fraction: f32,
+    /// §3 distance-based selection: a segment at distance `d` is kept with probability
+    /// `min(1, r / d)` (hashed by segment id) and weighted by its inverse. `None` keeps all.
+    pub distance_selection: Option<f32>,
+    /// Occluders farther than this are ignored (an ambient-occlusion radius). Segments are
+    /// clipped to the sphere; triangles count whole if any part is within it.
+    pub max_distance: f32,
+    /// Far-field aggregation in a prepared scene: a cluster of segments whose bounding sphere's
+    /// angular radius is below this fraction of a face's angular size is projected as one
+    /// density. `None` turns it off (the result then equals the brute-force path).
+    pub far_field: Option<f32>,
+    /// Seed of the frame rotation and the hashed selections.
+    pub seed: u32,
+    /// Turn each point's frame about its axis by a hashed angle (the paper's anti-aliasing).
+    pub rotate_frame: bool,
+    /// Do not count strand coverage behind an opaque triangle in the same face.
+    pub occluders_hide_strands: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            model: Model::Calibrated,
+            coverage: CoverageRule::Exact,
+            strand_fraction: 1.0,
+            distance_selection: None,
+            max_distance: f32::INFINITY,
+            far_field: None,
+            seed: 0,
+            rotate_frame: true,
+            occluders_hide_strands: true,
+        }
+    }
+}
+
+impl Options {
+    /// Check the numeric options.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(self.strand_fraction > 0.0 && self.strand_fraction <= 1.0) {
+            return Err(Error::invalid(format!(
+                "strand_fraction must be in (0, 1], got {}",
+                self.strand_fraction
+            )));
+        }
+        if let Some(r) = self.distance_selection {
+            if !(r > 0.0 && r.is_finite()) {
+                return Err(Error::invalid("distance_selection must be finite and > 0"));
+            }
+        }
+        if !(self.max_distance > 0.0) {
+            return Err(Error::invalid("max_distance must be > 0"));
+        }
+        if let Some(k) = self.far_field {
+            if !(k > 0.0 && k.is_finite()) {
+                return Err(Error::invalid("far_field must be finite and > 0"));
+            }
+        }
+        if let Model::Paper { strength } = self.model {
+            if !(strength >= 0.0 && strength.is_finite()) {
+                return Err(Error::invalid("paper strength must be finite and >= 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Counters of one query, for benchmarks and tuning.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Segments projected one by one.
+    pub segments: u32,
+    /// Far-field clusters projected as densities.
+    pub clusters: u32,
+    /// Triangles projected.
+    pub triangles: u32,
+}
+
+/// A triangle as projected at the current point, kept for the strands-behind test.
+#[derive(Clone, Copy, Debug)]
+struct Projected {
+    poly: Polygon,
+    /// Plane `n · x = c` in the hemisphere's local coordinates.
+    normal: Vec3,
+    offset: f32,
+}
+
+impl Projected {
+    /// Whether the point of depth `z` seen at tangent-plane point `m` lies behind this triangle.
+    #[inline]
+    fn hides(&self, m: Vec2, z: f32) -> bool {
+        if !self.poly.contains(m) {
+            return false;
+        }
+        let denom = self.normal.dot(Vec3::new(m.x, m.y, 1.0));
+        denom != 0.0 && {
+            let zt = self.offset / denom;
+            zt > 0.0 && zt < z
+        }
+    }
+}
+
+/// Reusable per-thread buffers for visibility queries; make one per thread and reuse it, so a
+/// query allocates nothing once the buffers have grown.
+#[derive(Default, Debug, Clone)]
+pub struct Workspace {
+    vis: Vec<f32>,
+    cov: Vec<f32>,
+    touched: Vec<u32>,
+    tri_cov: Vec<f32>,
+    tau: Vec<f32>,
+    head: Vec<u32>,
+    links: Vec<(u32, u32)>,
+    projected: Vec<Projected>,
+    pub(crate) stack: Vec<u32>,
+}
+
+const NONE: u32 = u32::MAX;
+const SALT_SUBSAMPLE: u32 = 0x5eed_0001;
+const SALT_DISTANCE: u32 = 0x5eed_0002;
+/// Most parallel sub-lines a wide (near) segment is spread over.
+const MAX_SUBLINES: usize = 8;
+
+/// One visibility query in progress: feed it triangles first, then segments and clusters.
+pub(crate) struct Query<'a> {
+    layout: &'a Layout,
+    opts: &'a Options,
+    point: ShadingPoint,
+    pub(crate) frame: Frame,
+    ws: &'a mut Workspace,
+    faces: usize,
+    /// Angular size of a face (square root of its solid angle), in radians.
+    face_angle: f32,
+    pub(crate) stats: Stats,
+}
+
+impl<'a> Query<'a> {
+    pub(crate) fn new(
+        layout: &'a Layout,
+        point: ShadingPoint,
+        opts: &'a Options,
+        ws: &'a mut Workspace,
+    ) -> Self {
+        let faces = layout.face_count();
+        let n = faces * point.hemispheres();
+        let frame = Frame::new(point.position, point.axis, opts.seed, opts.rotate_frame);
+        for buf in [&mut ws.vis, &mut ws.cov, &mut ws.tri_cov, &mut ws.tau] {
+            buf.clear();
+            buf.resize(n, 0.0);
+        }
+        ws.head.clear();
+        ws.head.resize(n, NONE);
+        ws.links.clear();
+        ws.projected.clear();
+        ws.touched.clear();
+        Query {
+            layout,
+            opts,
+            point,
+            frame,
+            ws,
+            faces,
+            face_angle: (std::f32::consts::TAU / faces as f32).sqrt(),
+            stats: Stats::default(),
+        }
+    }
+
+    fn hemispheres(&self) -> usize {
+        self.point.hemispheres()
+    }
+
+    fn solid_angle(&self, face: usize) -> f32 {
+        self.layout.faces()[face % self.faces].solid_angle
+    }
+
+    /// Local coordinates of a world point, relative to the shading point.
+    #[inline]
+    pub(crate) fn local(&self, p: Vec3) -> Vec3 {
+        self.frame.to_local(p - self.point.position)
+    }
+
+    /// Whether the point is a surface point and `local` (a world offset's local image) is below
+    /// its horizon.
+    pub(crate) fn is_surface(&self) -> bool {
+        self.point.kind == PointKind::Surface
+    }
+
+    /// The strand the point lies on.
+    pub(crate) fn own_strand(&self) -> Option<u32> {
+        match self.point.kind {
+            PointKind::Strand { strand } => strand,
+            PointKind::Surface => None,
+        }
+    }
+
+    /// Add an opaque triangle.
+    pub(crate) fn triangle(&mut self, tri: &Triangle) {
+        let [a, b, c] = tri.v.map(|v| self.local(v));
+        if self.opts.max_distance.is_finite() {
+            let d = closest_on_triangle(a, b, c).length();
+            if d > self.opts.max_distance {
+                return;
+            }
+        }
+        let n = (b - a).cross(c - a);
+        if !tri.two_sided && n.dot(a) >= 0.0 {
+            return; // the point sees its back
+        }
+        self.stats.triangles += 1;
+        for hemi in 0..self.hemispheres() {
+            let (a, b, c) = if hemi == 0 {
+                (a, b, c)
+            } else {
+                (flip(a), flip(b), flip(c))
+            };
+            let Some(poly) = clip_polygon_above([a, b, c]) else {
+                continue;
+            };
+            let nn = (b - a).cross(c - a);
+            let idx = self.ws.projected.len() as u32;
+            self.ws.projected.push(Projected {
+                poly,
+                normal: nn,
+                offset: nn.dot(a),
+            });
+            let base = hemi * self.faces;
+            let layout = self.layout;
+            let ws = &mut *self.ws;
+            polygon_coverage(layout, &poly, &mut |face, omega| {
+                let f = base + face;
+                ws.tri_cov[f] += omega / layout.faces()[face].solid_angle;
+                ws.links.push((idx, ws.head[f]));
+                ws.head[f] = ws.links.len() as u32 - 1;
+            });
+        }
+    }
+
+    /// Close the triangle pass: each face starts with the visibility the triangles leave it.
+    pub(crate) fn begin_strands(&mut self) {
+        for (v, &t) in self.ws.vis.iter_mut().zip(&self.ws.tri_cov) {
+            *v = (1.0 - t).max(0.0);
+        }
+    }
+
+    /// Whether strand coverage at tangent-plane point `m`, depth `z`, in `face` lies behind an
+    /// opaque triangle.
+    #[inline]
+    fn hidden(&self, face: usize, m: Vec2, z: f32) -> bool {
+        let mut l = self.ws.head[face];
+        while l != NONE {
+            let (tri, next) = self.ws.links[l as usize];
+            if self.ws.projected[tri as usize].hides(m, z) {
+                return true;
+            }
+            l = next;
+        }
+        false
+    }
+
+    /// Add one strand segment. `strand` is its strand id and `id` a stable id of the segment
+    /// itself (for the hashed selections).
+    pub(crate) fn segment(&mut self, seg: &Segment, strand: u32, id: u32) {
+        if self.own_strand() == Some(strand) {
+            return;
+        }
+        let opts = self.opts;
+        let mut weight = 1.0;
+        if opts.strand_fraction < 1.0 {
+            if unit_float(hash2(opts.seed ^ SALT_SUBSAMPLE, strand)) >= opts.strand_fraction {
+                return;
+            }
+            weight /= opts.strand_fraction;
+        }
+        let (mut a, mut b) = (self.local(seg.p0), self.local(seg.p1));
+        if opts.max_distance.is_finite() {
+            match clip_to_sphere(a, b, opts.max_distance) {
+                Some((ca, cb)) => (a, b) = (ca, cb),
+                None => return,
+            }
+        }
+        if let Some(r) = opts.distance_selection {
+            let d = ((a + b) * 0.5).length();
+            let keep = (r / d).min(1.0);
+            if keep < 1.0 {
+                if unit_float(hash2(opts.seed ^ SALT_DISTANCE, id)) >= keep {
+                    return;
+                }
+                weight /= keep;
+            }
+        }
+        let axis = b - a;
+        let len = axis.length();
+        if !(len > 0.0) {
+            return;
+        }
+        if self.is_surface() && a.z <= 0.0 && b.z <= 0.0 {
+            return;
+        }
+        self.stats.segments += 1;
+        let dir = axis / len;
+        let foot = a - dir * a.dot(dir);
+        let h = foot.length();
+        // Angular width of the tube: w/h for a thin one, saturating at π when the point touches it.
+        let width = if h > 0.0 {
+            2.0 * (seg.width / (2.0 * h)).min(1.0).asin()
+        } else {
+            std::f32::consts::PI
+        };
+        let sublines = if opts.coverage == CoverageRule::Exact && opts.model == Model::Calibrated {
+            ((width / (0.5 * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
+        } else {
+            1
+        };
+        let mut omega_all = 0.0;
+        if sublines == 1 {
+            omega_all += self.line(a, b, dir, width);
+        } else {
+            let side = if h > 0.0 {
+                dir.cross(foot) / h
+            } else {
+                dir.any_orthonormal_vector()
+            };
+            let w = width / sublines as f32;
+            for j in 0..sublines {
+                let angle = width * ((j as f32 + 0.5) / sublines as f32 - 0.5);
+                let offset = side * (h * angle.tan());
+                omega_all += self.line(a + offset, b + offset, dir, w);
+            }
+        }
+        self.apply_segment(seg, len, (a + b).length() * 0.5, omega_all, weight);
+    }
+
+    /// Project one line of angular width `width` into every hemisphere the point sees,
+    /// accumulating each face's covered solid angle in `cov`. Returns the solid angle it
+    /// subtends above the horizon(s), hidden parts included.
+    fn line(&mut self, a: Vec3, b: Vec3, dir: Vec3, width: f32) -> f32 {
+        let mut total = 0.0;
+        for hemi in 0..self.hemispheres() {
+            let (a, b, dir) = if hemi == 0 {
+                (a, b, dir)
+            } else {
+                (flip(a), flip(b), flip(dir))
+            };
+            let Some((ca, cb)) = clip_above(a, b) else {
+                continue;
+            };
+            let (pa, pb) = (project(ca), project(cb));
+            let base = hemi * self.faces;
+            let hide = self.opts.occluders_hide_strands && !self.ws.projected.is_empty();
+            let e = pb - pa;
+            let e2 = e.length_squared();
+            let (iza, izb) = (1.0 / ca.z, 1.0 / cb.z);
+            let layout = self.layout;
+            walk_segment(layout, pa, pb, &mut |face, x, y| {
+                let omega = width * (unproject(y).dot(dir) - unproject(x).dot(dir)).abs();
+                total += omega;
+                let f = base + face;
+                if hide && self.ws.head[f] != NONE {
+                    let m = (x + y) * 0.5;
+                    let s = if e2 > 0.0 { (m - pa).dot(e) / e2 } else { 0.0 };
+                    let z = 1.0 / (iza + (izb - iza) * s.clamp(0.0, 1.0));
+                    if self.hidden(f, m, z) {
+                        return;
+                    }
+                }
+                if self.ws.cov[f] == 0.0 {
+                    self.ws.touched.push(f as u32);
+                }
+                self.ws.cov[f] += omega;
+            });
+        }
+        total
+    }
+
+    /// Turn the coverage accumulated for one segment into visibility, and reset it.
+    fn apply_segment(&mut self, seg: &Segment, len: f32, dist: f32, omega_all: f32, weight: f32) {
+        let n = self.ws.touched.len();
+        if n == 0 {
+            return;
+        }
+        let even = self.opts.coverage == CoverageRule::Even;
+        let visible: f32 = if even {
+            self.ws
+                .touched
+                .iter()
+                .map(|&f| self.ws.cov[f as usize])
+                .sum()
+        } else {
+            0.0
+        };
+        for i in 0..n {
+            let f = self.ws.touched[i] as usize;
+            let cov = if even {
+                visible / n as f32
+            } else {
+                self.ws.cov[f]
+            };
+            self.ws.cov[f] = 0.0;
+            match self.opts.model {
+                Model::Calibrated => {
+                    let frac = cov * weight / self.solid_angle(f);
+                    self.ws.vis[f] *= 1.0 - seg.opacity * frac.min(1.0);
+                }
+                Model::Paper { strength } => {
+                    if omega_all > 0.0 {
+                        let dv = strength * seg.opacity * seg.width * len / dist.max(1e-30);
+                        self.ws.vis[f] -= weight * dv * cov / omega_all;
+                    }
+                }
+            }
+        }
+        self.ws.touched.clear();
+    }
+
+    /// Add a far-field cluster: `sigma = Σ α w L` of its segments, `tensor` the `sigma`-weighted
+    /// mean of `d dᵀ` over their unit directions (xx, yy, zz, xy, xz, yz), seen at its centre
+    /// with bounding radius `radius`.
+    pub(crate) fn cluster(&mut self, center: Vec3, radius: f32, sigma: f32, tensor: &[f32; 6]) {
+        let c = self.local(center);
+        let dist = c.length();
+        if !(dist > 0.0) {
+            return;
+        }
+        self.stats.clusters += 1;
+        let v = (center - self.point.position) / dist;
+        let [xx, yy, zz, xy, xz, yz] = *tensor;
+        let q = xx * v.x * v.x
+            + yy * v.y * v.y
+            + zz * v.z * v.z
+            + 2.0 * (xy * v.x * v.y + xz * v.x * v.z + yz * v.y * v.z);
+        let sin_gamma = (1.0 - q).max(0.0).sqrt();
+        let omega = sigma * sin_gamma / (dist * dist);
+        // Spread over seven directions across the cluster's disc.
+        let dir = c / dist;
+        let u = dir.any_orthonormal_vector();
+        let w = dir.cross(u);
+        let spread = 0.6 * radius / dist;
+        const N: usize = 7;
+        for i in 0..N {
+            let s = if i == 0 {
+                dir
+            } else {
+                let (sn, cs) = (i as f32 * std::f32::consts::TAU / 6.0).sin_cos();
+                (dir + (u * cs + w * sn) * spread).normalize()
+            };
+            let (s, hemi) = if s.z > 0.0 {
+                (s, 0)
+            } else if !self.is_surface() && s.z < 0.0 {
+                (flip(s), 1)
+            } else {
+                continue;
+            };
+            let m = project(s);
+            let f = hemi * self.faces + self.layout.face_at_plane(m.x, m.y);
+            if self.opts.occluders_hide_strands
+                && self.ws.head[f] != NONE
+                && self.hidden(f, m, dist * s.z)
+            {
+                continue;
+            }
+            match self.opts.model {
+                Model::Calibrated => self.ws.tau[f] += omega / N as f32 / self.solid_angle(f),
+                Model::Paper { strength } => {
+                    self.ws.vis[f] -= strength * sigma / dist / N as f32;
+                }
+            }
+        }
+    }
+
+    /// Finish: write the per-face visibility into `out` (`F` values per hemisphere).
+    pub(crate) fn finish(self, out: &mut [f32]) -> Stats {
+        for ((o, &v), &t) in out.iter_mut().zip(&self.ws.vis).zip(&self.ws.tau) {
+            let v = if t > 0.0 { v * (-t).exp() } else { v };
+            *o = v.clamp(0.0, 1.0);
+        }
+        self.stats
+    }
+}
+
+/// Clip a local triangle to just above the horizon, as a tangent-plane polygon.
+fn clip_polygon_above(tri: [Vec3; 3]) -> Option<Polygon> {
+    let eps =
+        crate::projection::HORIZON_EPSILON * (tri[0].length() + tri[1].length() + tri[2].length());
+    let mut out = [Vec3::ZERO; Polygon::MAX];
+    let mut n = 0;
+    for i in 0..3 {
+        let (p, q) = (tri[i], tri[(i + 1) % 3]);
+        let (dp, dq) = (p.z - eps, q.z - eps);
+        if dp >= 0.0 {
+            out[n] = p;
+            n += 1;
+        }
+        if (dp >= 0.0) != (dq >= 0.0) {
+            let x = p + (q - p) * (dp / (dp - dq));
+            out[n] = Vec3::new(x.x, x.y, eps);
+            n += 1;
+        }
+    }
+    Polygon::from_local(&out[..n])
+}
+
+/// Clip a segment to the ball of radius `r` around the origin.
+fn clip_to_sphere(a: Vec3, b: Vec3, r: f32) -> Option<(Vec3, Vec3)> {
+    let d = b - a;
+    let (aa, ad, dd) = (a.dot(a), a.dot(d), d.dot(d));
+    if dd == 0.0 {
+        return (aa <= r * r).then_some((a, b));
+    }
+    let disc = ad * ad - dd * (aa - r * r);
+    if disc <= 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    let (t0, t1) = (((-ad - s) / dd).max(0.0), ((-ad + s) / dd).min(1.0));
+    (t1 > t0).then(|| (a + d * t0, a + d * t1))
+}
+
+/// The point of triangle `abc` closest to the origin (Ericson, Real-Time Collision Detection 5.1.5).
+fn closest_on_triangle(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let p = Vec3::ZERO;
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+/// Per-face visibility at one point from the given segments and triangles, examining all of
+/// them (no hierarchy): the reference path that a prepared [`crate::Scene`] must match.
+///
+/// `strands[i]` is segment `i`'s strand id (`None`: each segment is its own strand).
+/// `out` receives `F` values per hemisphere (hemisphere 0 around `+axis` first).
+pub fn visibility_brute_force(
+    layout: &Layout,
+    point: ShadingPoint,
+    segments: &[Segment],
+    strands: Option<&[u32]>,
+    triangles: &[Triangle],
+    opts: &Options,
+    ws: &mut Workspace,
+    out: &mut [f32],
+) -> Result<Stats, Error> {
+    point.validate()?;
+    opts.validate()?;
+    let need = layout.face_count() * point.hemispheres();
+    if out.len() < need {
+        return Err(Error::BufferTooSmall {
+            need,
+            got: out.len(),
+        });
+    }
+    if let Some(s) = strands {
+        if s.len() != segments.len() {
+            return Err(Error::invalid("strand id count differs from segment count"));
+        }
+    }
+    segments.iter().try_for_each(Segment::validate)?;
+    triangles.iter().try_for_each(Triangle::validate)?;
+    let mut q = Query::new(layout, point, opts, ws);
+    for t in triangles {
+        q.triangle(t);
+    }
+    q.begin_strands();
+    for (i, s) in segments.iter().enumerate() {
+        let strand = strands.map_or(i as u32, |s| s[i]);
+        q.segment(s, strand, i as u32);
+    }
+    Ok(q.finish(&mut out[..need]))
+}

@@ -1,0 +1,283 @@
+//! The prepared scene: equal to brute force without aggregation, bounded error with each
+//! speed-up, monotone, and deterministic across thread counts.
+
+use glam::Vec3;
+use igloo::{
+    ambient_occlusion, visibility_brute_force, HairBallParams, Layout, LayoutParams, Options,
+    Scene, Segment, ShadingPoint, Strands, Triangle, Workspace,
+};
+use proptest::prelude::*;
+
+fn hair(strands: u32) -> Strands {
+    Strands::random_hair_ball(&HairBallParams {
+        strands,
+        segments: 16,
+        ..Default::default()
+    })
+}
+
+fn ground() -> Vec<Triangle> {
+    let y = -1.6;
+    let c = [
+        Vec3::new(-5.0, y, -5.0),
+        Vec3::new(5.0, y, -5.0),
+        Vec3::new(5.0, y, 5.0),
+        Vec3::new(-5.0, y, 5.0),
+    ];
+    vec![
+        Triangle {
+            v: [c[0], c[2], c[1]],
+            two_sided: false,
+        },
+        Triangle {
+            v: [c[0], c[3], c[2]],
+            two_sided: false,
+        },
+    ]
+}
+
+/// Shading points: on the ground under the ball, and on strands (at segment midpoints).
+fn points(strands: &Strands, n: usize) -> (Vec<ShadingPoint>, Vec<ShadingPoint>) {
+    let mut surface = Vec::new();
+    for i in 0..n {
+        let a = i as f32 * 2.399_963;
+        let r = 1.8 * ((i as f32 + 0.5) / n as f32).sqrt();
+        surface.push(ShadingPoint::surface(
+            Vec3::new(r * a.cos(), -1.6, r * a.sin()),
+            Vec3::Y,
+        ));
+    }
+    let segs: Vec<(u32, Segment)> = strands.segments().collect();
+    let strand = (0..n)
+        .map(|i| {
+            let (s, seg) = segs[(i * 7919) % segs.len()];
+            let t = (seg.p1 - seg.p0).normalize();
+            ShadingPoint::strand((seg.p0 + seg.p1) * 0.5, t, Some(s))
+        })
+        .collect();
+    (surface, strand)
+}
+
+fn ao_all(scene: &Scene, l: &Layout, pts: &[ShadingPoint], o: &Options) -> Vec<f32> {
+    let mut ws = Workspace::default();
+    let mut v = vec![0.0; 2 * l.face_count()];
+    pts.iter()
+        .map(|p| {
+            scene.visibility(l, *p, o, &mut ws, &mut v).unwrap();
+            ambient_occlusion(l, *p, &v)
+        })
+        .collect()
+}
+
+fn mean_abs(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
+}
+
+#[test]
+fn scene_without_aggregation_equals_brute_force() {
+    let strands = hair(300);
+    let segs: Vec<(u32, Segment)> = strands.segments().collect();
+    let ids: Vec<u32> = segs.iter().map(|s| s.0).collect();
+    let segs: Vec<Segment> = segs.iter().map(|s| s.1).collect();
+    let tris = ground();
+    let scene = Scene::new(strands.clone(), tris.clone()).unwrap();
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let (surf, strand) = points(&strands, 40);
+    let mut ws = Workspace::default();
+    let (mut a, mut b) = (vec![0.0; 512], vec![0.0; 512]);
+    for opts in [
+        Options::default(),
+        Options {
+            max_distance: 0.7,
+            ..Default::default()
+        },
+    ] {
+        for p in surf.iter().chain(&strand) {
+            scene.visibility(&l, *p, &opts, &mut ws, &mut a).unwrap();
+            visibility_brute_force(&l, *p, &segs, Some(&ids), &tris, &opts, &mut ws, &mut b)
+                .unwrap();
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() < 1e-5, "{x} vs {y}");
+            }
+        }
+    }
+}
+
+#[test]
+fn far_field_aggregation_is_close_and_examines_fewer_segments() {
+    let strands = hair(3000);
+    let scene = Scene::new(strands.clone(), ground()).unwrap();
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let (surf, strand) = points(&strands, 60);
+    let full = Options::default();
+    for (name, pts) in [("surface", &surf), ("strand", &strand)] {
+        let want = ao_all(&scene, &l, pts, &full);
+        for k in [0.5f32, 1.0] {
+            let o = Options {
+                far_field: Some(k),
+                ..full
+            };
+            let got = ao_all(&scene, &l, pts, &o);
+            let err = mean_abs(&got, &want);
+            let mut ws = Workspace::default();
+            let mut v = vec![0.0; 512];
+            let s_full = scene
+                .visibility(&l, pts[0], &full, &mut ws, &mut v)
+                .unwrap();
+            let s_far = scene.visibility(&l, pts[0], &o, &mut ws, &mut v).unwrap();
+            eprintln!(
+                "{name} far_field {k}: mean |ΔAO| {err:.5}, segments {} -> {} + {} clusters",
+                s_full.segments, s_far.segments, s_far.clusters
+            );
+            // Measured: 0.0016 / 0.0027 (surface), 0.0006 / 0.0009 (strand) for k = 0.5 / 1.
+            assert!(err < 0.006, "{name} far_field {k}: mean |ΔAO| {err}");
+            assert!(s_far.segments < s_full.segments);
+        }
+    }
+}
+
+#[test]
+fn paper_speedups_have_bounded_error() {
+    let strands = hair(3000);
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let scene = Scene::new(strands.clone(), ground()).unwrap();
+    let (surf, strand) = points(&strands, 60);
+    let full = Options::default();
+    let coarse = Scene::new(strands.resampled(4), ground()).unwrap();
+    for (name, pts) in [("surface", &surf), ("strand", &strand)] {
+        let want = ao_all(&scene, &l, pts, &full);
+        let sub = ao_all(
+            &scene,
+            &l,
+            pts,
+            &Options {
+                strand_fraction: 0.25,
+                ..full
+            },
+        );
+        let dist = ao_all(
+            &scene,
+            &l,
+            pts,
+            &Options {
+                distance_selection: Some(0.5),
+                ..full
+            },
+        );
+        let coarse = ao_all(&coarse, &l, pts, &full);
+        let (e_sub, e_dist, e_coarse) = (
+            mean_abs(&sub, &want),
+            mean_abs(&dist, &want),
+            mean_abs(&coarse, &want),
+        );
+        eprintln!("{name}: subsample 25% {e_sub:.5}, distance selection {e_dist:.5}, coarse 16->4 {e_coarse:.5}");
+        // Measured: 0.0052 / 0.0100, 0.0003 / 0.0002, 0.0014 / 0.0012 (surface / strand).
+        assert!(e_sub < 0.02, "{name} subsampling error {e_sub}");
+        assert!(e_dist < 0.002, "{name} distance selection error {e_dist}");
+        assert!(e_coarse < 0.004, "{name} coarse strands error {e_coarse}");
+        // Unbiased on average: the mean AO moves much less than the per-point error.
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        assert!(
+            (mean(&sub) - mean(&want)).abs() < 0.5 * e_sub + 0.002,
+            "{name}: subsampling bias"
+        );
+    }
+}
+
+#[test]
+fn results_are_bit_identical_across_thread_counts() {
+    let strands = hair(500);
+    let scene = Scene::new(strands.clone(), ground()).unwrap();
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let (_, strand) = points(&strands, 64);
+    let o = Options {
+        far_field: Some(0.5),
+        ..Default::default()
+    };
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut out = vec![0.0; strand.len() * 512];
+        pool.install(|| scene.visibility_batch(&l, &strand, &o, &mut out))
+            .unwrap();
+        out
+    };
+    let one = run(1);
+    for t in [2, 8] {
+        let other = run(t);
+        assert!(
+            one.iter()
+                .zip(&other)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{t} threads differ"
+        );
+    }
+}
+
+#[test]
+fn scene_rejects_bad_strands() {
+    let mut s = hair(3);
+    s.widths[4] = -1.0;
+    assert!(Scene::new(s, vec![]).is_err());
+    let mut s = hair(3);
+    s.counts[1] = 1;
+    assert!(Scene::new(s, vec![]).is_err());
+    let mut s = hair(3);
+    s.opacities[0] = 2.0;
+    assert!(Scene::new(s, vec![]).is_err());
+    let mut s = hair(3);
+    s.points[7].x = f32::NAN;
+    assert!(Scene::new(s, vec![]).is_err());
+    let s = hair(3);
+    let limits = igloo::Limits {
+        max_points: 10,
+        ..Default::default()
+    };
+    assert!(Scene::with_limits(s, vec![], limits).is_err());
+}
+
+fn arb_vec() -> impl Strategy<Value = Vec3> {
+    (-2.0f32..2.0, -2.0f32..2.0, -2.0f32..2.0).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+}
+
+fn arb_segment() -> impl Strategy<Value = Segment> {
+    (arb_vec(), arb_vec(), 0.001f32..0.2, 0.0f32..=1.0).prop_map(|(p0, p1, width, opacity)| {
+        Segment {
+            p0,
+            p1,
+            width,
+            opacity,
+        }
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+    /// Adding a segment never raises any face's visibility (calibrated model, exact and even).
+    #[test]
+    fn adding_a_segment_never_raises_visibility(
+        segs in proptest::collection::vec(arb_segment(), 0..20),
+        extra in arb_segment(),
+        n in arb_vec(),
+        strand_point in any::<bool>(),
+        even in any::<bool>(),
+    ) {
+        prop_assume!(n.length() > 0.1);
+        let n = n.normalize();
+        let l = Layout::new(LayoutParams::new(64)).unwrap();
+        let p = if strand_point { ShadingPoint::strand(Vec3::ZERO, n, None) } else { ShadingPoint::surface(Vec3::ZERO, n) };
+        let o = Options { coverage: if even { igloo::CoverageRule::Even } else { igloo::CoverageRule::Exact }, ..Default::default() };
+        let mut ws = Workspace::default();
+        let (mut a, mut b) = (vec![0.0; 128], vec![0.0; 128]);
+        visibility_brute_force(&l, p, &segs, None, &[], &o, &mut ws, &mut a).unwrap();
+        let mut more = segs.clone();
+        more.push(extra);
+        visibility_brute_force(&l, p, &more, None, &[], &o, &mut ws, &mut b).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            prop_assert!(y <= x, "{} -> {}", x, y);
+            prop_assert!((0.0..=1.0).contains(y));
+        }
+    }
+}

@@ -27,6 +27,7 @@
 #![forbid(unsafe_code)]
 
 pub mod accel;
+pub mod builtin;
 pub mod coverage;
 mod hash;
 pub mod igloo;
@@ -36,6 +37,7 @@ pub mod strands;
 pub mod visibility;
 
 pub use crate::igloo::{Construction, FaceGeometry, Layout, LayoutParams, Ring, MAX_FACES};
+pub use builtin::{BuiltinParams, BuiltinScene};
 pub use projection::Frame;
 pub use scene::{ambient_occlusion, face_directions, Limits, Scene, WorldFace};
 pub use strands::{HairBallParams, Strands};

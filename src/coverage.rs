@@ -85,10 +85,10 @@ fn ring_piece(
     }
     let k = r.faces as i64;
     let sector = r.sector_angle() as f32;
-    let ua = layout.sector_coordinate(ring, a.y.atan2(a.x));
+    let ua = layout.sector_coordinate(ring, crate::math::atan2(a.y, a.x));
     // The swept angle from a to b, signed; the line's angle about the origin is monotonic and
     // sweeps less than half a turn, so this is the true sweep.
-    let sweep = a.perp_dot(b).atan2(a.dot(b));
+    let sweep = crate::math::atan2(a.perp_dot(b), a.dot(b));
     let ub = ua + sweep / sector;
     let (ja, jb) = (ua.floor() as i64, ub.floor() as i64);
     let face = |j: i64| (r.first_face as i64 + j.rem_euclid(k)) as usize;
@@ -270,60 +270,44 @@ fn g(r: f64) -> f64 {
     }
 }
 
-/// The covered solid angle of the polygon within azimuths `[a, b]` and radii `[r_in, r_out]`.
-/// Exact: the interval is cut wherever the bounding edges or the clamping change (corner
-/// azimuths, edge-circle crossings), and each piece integrates in closed form.
-fn sector_integral(
-    poly: &Polygon,
-    kinks: &[f64],
-    r_in: f64,
-    r_out: f64,
-    a: f64,
-    b: f64,
-    cuts: &mut Vec<f64>,
-) -> f64 {
-    cuts.clear();
-    cuts.push(a);
-    for &k in kinks {
-        // Corner azimuths are given in [k, k + 2π) form relative to anything; place near [a, b].
-        let t = a + (k - a).rem_euclid(std::f64::consts::TAU);
-        if t > a && t < b {
-            cuts.push(t);
-        }
-    }
-    for e in 0..poly.count {
-        poly.circle_crossings(e, r_in, a, b, cuts);
-        poly.circle_crossings(e, r_out, a, b, cuts);
-    }
-    cuts.push(b);
-    cuts.sort_by(|x, y| x.total_cmp(y));
+/// The covered solid angle of the polygon within azimuths `[a, b]` and radii `[r_in, r_out]`,
+/// given every azimuth in `(a, b)` where the bounding edges or the clamping change (corner
+/// azimuths, edge-circle crossings), sorted. Each piece between them integrates in closed form.
+fn sector_integral(poly: &Polygon, cuts: &[f64], r_in: f64, r_out: f64, a: f64, b: f64) -> f64 {
     let (g_in, g_out) = (g(r_in), g(r_out));
     let mut total = 0.0;
-    for w in cuts.windows(2) {
-        let (s, t) = (w[0], w[1]);
+    let mut s = a;
+    for &t in cuts.iter().chain(std::iter::once(&b)) {
         if t <= s {
             continue;
         }
         let mid = 0.5 * (s + t);
         let u = glam::DVec2::new(mid.cos(), mid.sin());
-        let Some((near, near_edge, far, far_edge)) = poly.ray_interval(u) else {
-            continue;
-        };
-        if far.min(r_out) <= near.max(r_in) {
-            continue;
+        if let Some((near, near_edge, far, far_edge)) = poly.ray_interval(u) {
+            if far.min(r_out) > near.max(r_in) {
+                let outer = if far >= r_out {
+                    g_out * (t - s)
+                } else {
+                    poly.edge_integral(far_edge, s, t)
+                };
+                let inner = match near_edge {
+                    Some(e) if near > r_in => poly.edge_integral(e, s, t),
+                    _ => g_in * (t - s),
+                };
+                total += outer - inner;
+            }
         }
-        let outer = if far >= r_out {
-            g_out * (t - s)
-        } else {
-            poly.edge_integral(far_edge, s, t)
-        };
-        let inner = match near_edge {
-            Some(e) if near > r_in => poly.edge_integral(e, s, t),
-            _ => g_in * (t - s),
-        };
-        total += outer - inner;
+        s = t;
     }
     total.max(0.0)
+}
+
+/// Van Oosterom & Strackee: the solid angle of the triangle of directions `a b c`.
+fn triangle_solid_angle(a: glam::DVec3, b: glam::DVec3, c: glam::DVec3) -> f64 {
+    let (la, lb, lc) = (a.length(), b.length(), c.length());
+    let num = a.dot(b.cross(c)).abs();
+    let den = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la;
+    2.0 * num.atan2(den)
 }
 
 /// Call `visit(face, solid_angle)` for every face the polygon covers, with the solid angle of
@@ -331,6 +315,21 @@ fn sector_integral(
 pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(usize, f32)) {
     use std::f64::consts::{PI, TAU};
     let corners = poly.corners();
+    // A polygon inside one face (the usual case for a distant triangle) covers its own solid
+    // angle there: all corners in the face, and no edge dipping inside the ring's inner circle.
+    let face0 = layout.face_at_plane(corners[0].x, corners[0].y);
+    if corners[1..]
+        .iter()
+        .all(|c| layout.face_at_plane(c.x, c.y) == face0)
+        && layout.ring_at(poly.distance_sq_lower_bound()) == layout.ring_of_face(face0)
+    {
+        let dir = |c: Vec2| glam::DVec3::new(c.x as f64, c.y as f64, 1.0);
+        let omega: f64 = (1..corners.len() - 1)
+            .map(|i| triangle_solid_angle(dir(corners[0]), dir(corners[i]), dir(corners[i + 1])))
+            .sum();
+        visit(face0, omega as f32);
+        return;
+    }
     let contains_origin = poly.contains(Vec2::ZERO);
     // Azimuth range [phi_lo, phi_hi], unwrapped around the first corner's angle.
     let angle = |c: Vec2| (c.y as f64).atan2(c.x as f64);
@@ -368,8 +367,21 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
             .get(ring)
             .map_or(f64::INFINITY, |r| (*r as f64).sqrt());
         let r = &layout.rings()[ring];
+        // Every azimuth in the range where the integrand changes form, once for the ring.
+        cuts.clear();
+        for &k in kinks {
+            let t = phi_lo + (k - phi_lo).rem_euclid(TAU);
+            if t > phi_lo && t < phi_hi {
+                cuts.push(t);
+            }
+        }
+        for e in 0..poly.count {
+            poly.circle_crossings(e, r_in, phi_lo, phi_hi, &mut cuts);
+            poly.circle_crossings(e, r_out, phi_lo, phi_hi, &mut cuts);
+        }
+        cuts.sort_by(|x, y| x.total_cmp(y));
         if r.faces == 1 {
-            let omega = sector_integral(poly, kinks, r_in, r_out, phi_lo, phi_hi, &mut cuts);
+            let omega = sector_integral(poly, &cuts, r_in, r_out, phi_lo, phi_hi);
             if omega > 0.0 {
                 visit(r.first_face as usize, omega as f32);
             }
@@ -388,7 +400,11 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
             if s1 <= s0 {
                 continue;
             }
-            let omega = sector_integral(poly, kinks, r_in, r_out, s0, s1, &mut cuts);
+            let (i0, i1) = (
+                cuts.partition_point(|&c| c <= s0),
+                cuts.partition_point(|&c| c < s1),
+            );
+            let omega = sector_integral(poly, &cuts[i0..i1], r_in, r_out, s0, s1);
             if omega > 0.0 {
                 visit(
                     (r.first_face as i64 + j.rem_euclid(r.faces as i64)) as usize,

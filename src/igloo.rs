@@ -22,6 +22,10 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 /// (a few floats per face) stop being cheap and the faces are smaller than any strand's shadow.
 pub const MAX_FACES: u32 = 1 << 16;
 
+/// Bins of the ring lookup table per face: with equal-area faces every ring spans at least
+/// this many bins, so a bin straddles at most one boundary.
+const RING_BINS_PER_FACE: usize = 2;
+
 /// How ring boundaries are placed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Construction {
@@ -45,6 +49,9 @@ pub struct Ring {
     pub cos_outer: f64,
     /// Start angle `phi_n` of sector 0, in `[0, 2 pi / k_n)`.
     pub phi0: f64,
+    /// `phi0` and `k_n / 2 pi` in single precision, for the per-piece sector lookups.
+    phi0_f32: f32,
+    inv_sector_f32: f32,
 }
 
 impl Ring {
@@ -89,6 +96,9 @@ pub struct Layout {
     radii_sq: Vec<f32>,
     faces: Vec<FaceGeometry>,
     face_ring: Vec<u32>,
+    /// Ring lookup table over `u = 1 - cos θ` in `RING_BINS_PER_FACE * F` bins: the ring at
+    /// each bin's lower edge (a bin holds at most one boundary, so one correction step suffices).
+    ring_table: Vec<u32>,
     /// Unit tangent-plane direction of each ring's sector boundary `j` (at `phi0 + j * 2pi/k`),
     /// indexed by the ring's first face plus `j`.
     boundaries: Vec<glam::Vec2>,
@@ -282,12 +292,15 @@ impl Layout {
         let mut cos_in = 1.0;
         for (i, (&k, &c)) in ks.iter().zip(cos_outer).enumerate() {
             let jitter = unit_float(hash2(params.seed, i as u32)) as f64;
+            let phi0 = if k == 1 { 0.0 } else { jitter * TAU / k as f64 };
             rings.push(Ring {
                 faces: k,
                 first_face: first,
                 cos_inner: cos_in,
                 cos_outer: c,
-                phi0: if k == 1 { 0.0 } else { jitter * TAU / k as f64 },
+                phi0,
+                phi0_f32: phi0 as f32,
+                inv_sector_f32: (k as f64 / TAU) as f32,
             });
             first += k;
             cos_in = c;
@@ -343,7 +356,18 @@ impl Layout {
                 face_ring.push(ri as u32);
             }
         }
+        let bins = RING_BINS_PER_FACE * first as usize;
+        let ring_table = (0..bins)
+            .map(|b| {
+                let u = b as f64 / bins as f64;
+                rings[..rings.len() - 1]
+                    .iter()
+                    .filter(|r| 1.0 - r.cos_outer <= u)
+                    .count() as u32
+            })
+            .collect();
         Layout {
+            ring_table,
             construction: params.construction,
             rings,
             radii_sq,
@@ -388,23 +412,46 @@ impl Layout {
     /// origin (the number of boundary circles strictly inside it).
     #[inline]
     pub fn ring_at(&self, r_sq: f32) -> usize {
-        // Rings are few (tens); a linear scan beats a binary search's branches here.
-        self.radii_sq.iter().take_while(|&&b| b <= r_sq).count()
+        let last = self.radii_sq.len();
+        if !(r_sq < 1e30) {
+            return last;
+        }
+        // 1 - cos θ = 1 - 1/sqrt(1 + r²), without cancellation.
+        let s = (1.0 + r_sq).sqrt();
+        let u = r_sq / (s * (1.0 + s));
+        let bins = self.ring_table.len();
+        let mut ring = self.ring_table[((u * bins as f32) as usize).min(bins - 1)] as usize;
+        // The table is exact in double precision; settle rounding against the radii themselves.
+        while ring < last && self.radii_sq[ring] <= r_sq {
+            ring += 1;
+        }
+        while ring > 0 && self.radii_sq[ring - 1] > r_sq {
+            ring -= 1;
+        }
+        ring
     }
 
     /// The continuous sector coordinate of azimuth `phi` in `ring` (integer part = sector,
     /// before wrapping).
+    /// `phi` must lie in `[-π, π]` (as `atan2` gives it).
     #[inline]
     pub fn sector_coordinate(&self, ring: usize, phi: f32) -> f32 {
         let r = &self.rings[ring];
-        let u = (phi as f64 - r.phi0) / r.sector_angle();
-        u.rem_euclid(r.faces as f64) as f32
+        let k = r.faces as f32;
+        let u = (phi - r.phi0_f32) * r.inv_sector_f32;
+        // phi0 < 2π/k and |phi| <= π put u in [-k/2 - 1, k/2]: one wrap suffices.
+        let u = if u < 0.0 { u + k } else { u };
+        if u >= k {
+            u - k
+        } else {
+            u
+        }
     }
 
     /// The face at a tangent-plane point (§2.2).
     pub fn face_at_plane(&self, x: f32, y: f32) -> usize {
         let ring = self.ring_at(x * x + y * y);
-        self.face_in_ring(ring, y.atan2(x))
+        self.face_in_ring(ring, crate::math::atan2(y, x))
     }
 
     /// The face of `ring` at azimuth `phi`.

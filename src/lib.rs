@@ -25,12 +25,15 @@
 //! ```
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
+// Input checks are written `!(x > 0.0)` on purpose: unlike `x <= 0.0` they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod accel;
 pub mod builtin;
 pub mod coverage;
 mod hash;
 pub mod igloo;
+mod math;
 pub mod projection;
 pub mod scene;
 pub mod strands;

@@ -6,7 +6,7 @@ use crate::igloo::Layout;
 use crate::projection::Frame;
 use crate::strands::Strands;
 use crate::visibility::{
-    Options, PointKind, Query, Segment, ShadingPoint, Stats, Triangle, Workspace,
+    end_flags, Options, PointKind, Query, Segment, ShadingPoint, Stats, Triangle, Workspace,
 };
 use crate::Error;
 use glam::Vec3;
@@ -37,6 +37,7 @@ pub struct Scene {
     segments: Vec<Segment>,
     segment_strand: Vec<u32>,
     segment_id: Vec<u32>,
+    segment_ends: Vec<u8>,
     segment_nodes: Vec<Node>,
     clusters: Vec<Cluster>,
     triangles: Vec<Triangle>,
@@ -83,6 +84,10 @@ impl Scene {
         let (segment_nodes, order) = accel::build(&boxes);
         let segments: Vec<Segment> = order.iter().map(|&i| segs[i as usize]).collect();
         let segment_strand = order.iter().map(|&i| strand_of[i as usize]).collect();
+        let segment_ends = order
+            .iter()
+            .map(|&i| end_flags(&strand_of, i as usize))
+            .collect();
         let prims: Vec<(Vec3, f32, Vec3)> = segments
             .iter()
             .map(|s| {
@@ -107,6 +112,7 @@ impl Scene {
             segments,
             segment_strand,
             segment_id: order,
+            segment_ends,
             segment_nodes,
             clusters,
             triangles: torder.iter().map(|&i| triangles[i as usize]).collect(),
@@ -195,6 +201,7 @@ impl Scene {
                         &self.segments[i],
                         self.segment_strand[i],
                         self.segment_id[i],
+                        self.segment_ends[i],
                     );
                 }
             } else {

@@ -33,7 +33,7 @@
 use crate::coverage::{polygon_coverage, walk_segment, Polygon};
 use crate::hash::{hash2, unit_float};
 use crate::igloo::Layout;
-use crate::projection::{clip_above, flip, project, unproject, Frame};
+use crate::projection::{clip_above, flip, project, Frame};
 use crate::Error;
 use glam::{Vec2, Vec3};
 
@@ -306,8 +306,30 @@ pub struct Workspace {
 }
 
 const NONE: u32 = u32::MAX;
+/// A segment's `p0` is the first point of its strand.
+pub(crate) const END_P0: u8 = 1;
+/// A segment's `p1` is the last point of its strand.
+pub(crate) const END_P1: u8 = 2;
+
+/// Which ends of segment `i` are strand ends, from the strand ids of a strand-ordered list.
+pub(crate) fn end_flags(strands: &[u32], i: usize) -> u8 {
+    let s = strands[i];
+    let first = i == 0 || strands[i - 1] != s;
+    let last = i + 1 == strands.len() || strands[i + 1] != s;
+    (if first { END_P0 } else { 0 }) | (if last { END_P1 } else { 0 })
+}
 const SALT_SUBSAMPLE: u32 = 0x5eed_0001;
 const SALT_DISTANCE: u32 = 0x5eed_0002;
+/// Where a splatted disc's solid angle goes.
+#[derive(Clone, Copy)]
+enum Splat {
+    /// Into the current segment's per-face coverage.
+    Segment,
+    /// Into the far field's optical depth.
+    Density,
+    /// Subtracted directly (the paper model), this much visibility in all.
+    Paper(f32),
+}
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 8;
 
@@ -447,9 +469,10 @@ impl<'a> Query<'a> {
         false
     }
 
-    /// Add one strand segment. `strand` is its strand id and `id` a stable id of the segment
-    /// itself (for the hashed selections).
-    pub(crate) fn segment(&mut self, seg: &Segment, strand: u32, id: u32) {
+    /// Add one strand segment. `strand` is its strand id, `id` a stable id of the segment
+    /// itself (for the hashed selections), `ends` says which of its ends are strand ends
+    /// ([`END_P0`], [`END_P1`]), whose round caps are seen too.
+    pub(crate) fn segment(&mut self, seg: &Segment, strand: u32, id: u32, ends: u8) {
         if self.own_strand() == Some(strand) {
             return;
         }
@@ -462,6 +485,7 @@ impl<'a> Query<'a> {
             weight /= opts.strand_fraction;
         }
         let (mut a, mut b) = (self.local(seg.p0), self.local(seg.p1));
+        let (end0, end1) = (a, b);
         if opts.max_distance.is_finite() {
             match clip_to_sphere(a, b, opts.max_distance) {
                 Some((ca, cb)) => (a, b) = (ca, cb),
@@ -517,6 +541,11 @@ impl<'a> Query<'a> {
                 omega_all += self.line(a + offset, b + offset, dir, w);
             }
         }
+        for (flag, e, out) in [(END_P0, end0, -dir), (END_P1, end1, dir)] {
+            if ends & flag != 0 && e.length() <= opts.max_distance {
+                omega_all += self.cap(e, out, seg.width);
+            }
+        }
         self.apply_segment(seg, len, (a + b).length() * 0.5, omega_all, weight);
     }
 
@@ -541,10 +570,21 @@ impl<'a> Query<'a> {
             let e2 = e.length_squared();
             let (iza, izb) = (1.0 / ca.z, 1.0 / cb.z);
             let layout = self.layout;
+            let dir64 = dir.as_dvec3();
+            // sin ψ = (direction to the point) · (segment direction), in double precision: for a
+            // segment seen nearly end-on, sin ψ is close to ±1 along its whole length and the
+            // pieces' differences would lose most of their digits in single precision.
+            let sin_psi = |q: Vec2| {
+                let q = glam::DVec3::new(q.x as f64, q.y as f64, 1.0);
+                q.dot(dir64) / q.length()
+            };
             walk_segment(layout, pa, pb, &mut |face, x, y| {
-                let omega = width * (unproject(y).dot(dir) - unproject(x).dot(dir)).abs();
+                let omega = width * (sin_psi(y) - sin_psi(x)).abs() as f32;
                 total += omega;
                 let f = base + face;
+                if self.ws.vis[f] <= 0.0 {
+                    return; // already blocked by triangles
+                }
                 if hide && self.ws.head[f] != NONE {
                     let m = (x + y) * 0.5;
                     let s = if e2 > 0.0 { (m - pa).dot(e) / e2 } else { 0.0 };
@@ -560,6 +600,97 @@ impl<'a> Query<'a> {
             });
         }
         total
+    }
+
+    /// The round cap at a strand end `e` (local), whose outward axis is `out` (unit). A strand
+    /// is a chain of capsules, like Embree's round linear curves: its outline is the
+    /// thin-cylinder band plus the end caps, each a hemisphere of diameter `w`. A cap seen from
+    /// the side shows the half of its disc that sticks out of the band; seen end-on from
+    /// outside it shows its whole disc (a strand seen end-on is nothing else: the band's `sin ψ`
+    /// term vanishes), and from inside the strand nothing. So a cap adds the sphere's solid
+    /// angle `2π (1 - sqrt(1 - (w / 2ρ)²))` times `(1 + cos)/2` of the angle between its outward
+    /// axis and the direction to the point, in the face containing it.
+    fn cap(&mut self, e: Vec3, out: Vec3, width: f32) -> f32 {
+        let rho = e.length();
+        let s = (0.5 * width / rho).min(1.0);
+        let sphere = std::f32::consts::TAU * s * s / (1.0 + (1.0 - s * s).sqrt());
+        let omega = sphere * 0.5 * (1.0 - out.dot(e) / rho);
+        self.splat(e, s.asin(), omega, Splat::Segment);
+        omega
+    }
+
+    /// Spread the solid angle `omega` of a disc of angular radius `radius` centred on local
+    /// direction `center` over the faces under it: one sample when the disc is much smaller
+    /// than a face, else a sunflower pattern of samples across it, each carrying an equal share
+    /// (a segment's per-face `min(1, f)` then sees how much of each face it fills).
+    fn splat(&mut self, center: Vec3, radius: f32, omega: f32, into: Splat) {
+        let dist = center.length();
+        let dir = center / dist;
+        // One sample for a disc well inside a face. Otherwise, for a segment's cap, about eight
+        // samples per face it covers, so that the per-face `min(1, f)` does not clip a lumpy
+        // sampling; a density adds without clipping and needs only its spread, two per face.
+        let area = std::f32::consts::PI * radius * radius / (self.face_angle * self.face_angle);
+        let per_face = if matches!(into, Splat::Segment) {
+            8.0
+        } else {
+            2.0
+        };
+        let n = if area < 0.25 {
+            1
+        } else {
+            ((per_face * area).ceil() as usize).clamp(2, 256)
+        };
+        let (u, w) = if n > 1 {
+            let u = dir.any_orthonormal_vector();
+            (u, dir.cross(u))
+        } else {
+            (Vec3::ZERO, Vec3::ZERO)
+        };
+        let share = omega / n as f32;
+        let spread = radius.min(1.5).tan();
+        // Sunflower: sample k at radius sqrt((k + 1/2) / n), turned by the golden angle each
+        // step (kept as a rotating unit vector rather than a sincos per sample).
+        let (gs, gc) = 2.399_963f32.sin_cos();
+        let (mut cs, mut sn) = (1.0f32, 0.0f32);
+        for k in 0..n {
+            let s = if n == 1 {
+                dir
+            } else {
+                let r = spread * ((k as f32 + 0.5) / n as f32).sqrt();
+                let v = (dir + (u * cs + w * sn) * r).normalize();
+                (cs, sn) = (cs * gc - sn * gs, cs * gs + sn * gc);
+                v
+            };
+            let (s, hemi) = if s.z > 0.0 {
+                (s, 0)
+            } else if !self.is_surface() && s.z < 0.0 {
+                (flip(s), 1)
+            } else {
+                continue;
+            };
+            let m = project(s);
+            let f = hemi * self.faces + self.layout.face_at_plane(m.x, m.y);
+            // Faces the triangles already block need nothing more.
+            if self.ws.vis[f] <= 0.0 {
+                continue;
+            }
+            if self.opts.occluders_hide_strands
+                && self.ws.head[f] != NONE
+                && self.hidden(f, m, dist * s.z)
+            {
+                continue;
+            }
+            match into {
+                Splat::Segment => {
+                    if self.ws.cov[f] == 0.0 {
+                        self.ws.touched.push(f as u32);
+                    }
+                    self.ws.cov[f] += share;
+                }
+                Splat::Density => self.ws.tau[f] += share / self.solid_angle(f),
+                Splat::Paper(dv) => self.ws.vis[f] -= dv / n as f32,
+            }
+        }
     }
 
     /// Turn the coverage accumulated for one segment into visibility, and reset it.
@@ -620,41 +751,12 @@ impl<'a> Query<'a> {
             + 2.0 * (xy * v.x * v.y + xz * v.x * v.z + yz * v.y * v.z);
         let sin_gamma = (1.0 - q).max(0.0).sqrt();
         let omega = sigma * sin_gamma / (dist * dist);
-        // Spread over seven directions across the cluster's disc.
-        let dir = c / dist;
-        let u = dir.any_orthonormal_vector();
-        let w = dir.cross(u);
-        let spread = 0.6 * radius / dist;
-        const N: usize = 7;
-        for i in 0..N {
-            let s = if i == 0 {
-                dir
-            } else {
-                let (sn, cs) = (i as f32 * std::f32::consts::TAU / 6.0).sin_cos();
-                (dir + (u * cs + w * sn) * spread).normalize()
-            };
-            let (s, hemi) = if s.z > 0.0 {
-                (s, 0)
-            } else if !self.is_surface() && s.z < 0.0 {
-                (flip(s), 1)
-            } else {
-                continue;
-            };
-            let m = project(s);
-            let f = hemi * self.faces + self.layout.face_at_plane(m.x, m.y);
-            if self.opts.occluders_hide_strands
-                && self.ws.head[f] != NONE
-                && self.hidden(f, m, dist * s.z)
-            {
-                continue;
-            }
-            match self.opts.model {
-                Model::Calibrated => self.ws.tau[f] += omega / N as f32 / self.solid_angle(f),
-                Model::Paper { strength } => {
-                    self.ws.vis[f] -= strength * sigma / dist / N as f32;
-                }
-            }
-        }
+        // Spread over the cluster's disc (0.6 of its bounding radius: most of its mass).
+        let into = match self.opts.model {
+            Model::Calibrated => Splat::Density,
+            Model::Paper { strength } => Splat::Paper(strength * sigma / dist),
+        };
+        self.splat(c, (0.6 * radius / dist).atan(), omega, into);
     }
 
     /// Finish: write the per-face visibility into `out` (`F` values per hemisphere).
@@ -742,8 +844,10 @@ fn closest_on_triangle(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 /// Per-face visibility at one point from the given segments and triangles, examining all of
 /// them (no hierarchy): the reference path that a prepared [`crate::Scene`] must match.
 ///
-/// `strands[i]` is segment `i`'s strand id (`None`: each segment is its own strand).
+/// `strands[i]` is segment `i`'s strand id (`None`: each segment is its own strand). A strand's
+/// segments must be consecutive and in order: its first and last segments carry its end caps.
 /// `out` receives `F` values per hemisphere (hemisphere 0 around `+axis` first).
+#[allow(clippy::too_many_arguments)] // the C ABI's igloo_visibility has the same shape
 pub fn visibility_brute_force(
     layout: &Layout,
     point: ShadingPoint,
@@ -776,8 +880,11 @@ pub fn visibility_brute_force(
     }
     q.begin_strands();
     for (i, s) in segments.iter().enumerate() {
-        let strand = strands.map_or(i as u32, |s| s[i]);
-        q.segment(s, strand, i as u32);
+        let (strand, ends) = match strands {
+            Some(ids) => (ids[i], end_flags(ids, i)),
+            None => (i as u32, END_P0 | END_P1),
+        };
+        q.segment(s, strand, i as u32, ends);
     }
     Ok(q.finish(&mut out[..need]))
 }

@@ -112,7 +112,7 @@ fn far_field_aggregation_is_close_and_examines_fewer_segments() {
     let full = Options::default();
     for (name, pts) in [("surface", &surf), ("strand", &strand)] {
         let want = ao_all(&scene, &l, pts, &full);
-        for k in [0.5f32, 1.0] {
+        for k in [0.5f32, 1.0, 2.0, 3.0] {
             let o = Options {
                 far_field: Some(k),
                 ..full

@@ -43,6 +43,35 @@ fn vis(l: &Layout, p: ShadingPoint, segs: &[Segment], tris: &[Triangle], o: &Opt
     out
 }
 
+/// Visibility from segments that are interior pieces of one strand, so that no strand end
+/// (and no end cap) is among them: the band alone, which the closed form describes. Two
+/// far-away pieces, a million units off, carry the strand's ends.
+fn vis_band(l: &Layout, p: ShadingPoint, segs: &[Segment], o: &Options) -> Vec<f32> {
+    let far = Segment {
+        p0: Vec3::splat(1e6),
+        p1: Vec3::new(1e6 + 1.0, 1e6, 1e6),
+        width: 1e-6,
+        opacity: 1.0,
+    };
+    let mut all = vec![far];
+    all.extend_from_slice(segs);
+    all.push(far);
+    let ids = vec![0u32; all.len()];
+    let mut out = vec![0.0; l.face_count() * p.hemispheres()];
+    visibility_brute_force(
+        l,
+        p,
+        &all,
+        Some(&ids),
+        &[],
+        o,
+        &mut Workspace::default(),
+        &mut out,
+    )
+    .unwrap();
+    out
+}
+
 /// Solid angle removed: Σ (1 - V_i) ω_i.
 fn removed(l: &Layout, v: &[f32]) -> f64 {
     let f = l.face_count();
@@ -115,7 +144,7 @@ fn lone_segment_removes_its_subtended_solid_angle() {
             if h < 0.05 || want < 1e-6 {
                 continue; // end-on or below: nothing to compare
             }
-            let got = removed(&l, &vis(&l, p, &[seg], &[], &opts));
+            let got = removed(&l, &vis_band(&l, p, &[seg], &opts));
             let rel = (got - want).abs() / want;
             worst = worst.max(rel);
             assert!(
@@ -138,8 +167,8 @@ fn half_transparent_segment_removes_half() {
         opacity,
     };
     let o = Options::default();
-    let full = removed(&l, &vis(&l, p, &[seg(1.0)], &[], &o));
-    let half = removed(&l, &vis(&l, p, &[seg(0.5)], &[], &o));
+    let full = removed(&l, &vis_band(&l, p, &[seg(1.0)], &o));
+    let half = removed(&l, &vis_band(&l, p, &[seg(0.5)], &o));
     assert!((half / full - 0.5).abs() < 1e-4, "{half} vs {full}");
 }
 
@@ -163,7 +192,7 @@ fn exact_coverage_matches_dense_sampling_face_by_face() {
             Vec3::new(b.x, b.y, b.z.abs() + 0.05),
         );
         let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Z);
-        let v = vis(
+        let v = vis_band(
             &l,
             p,
             &[Segment {
@@ -172,7 +201,6 @@ fn exact_coverage_matches_dense_sampling_face_by_face() {
                 width: w,
                 opacity: 1.0,
             }],
-            &[],
             &opts,
         );
         let mut want = vec![0.0f64; l.face_count()];
@@ -184,20 +212,62 @@ fn exact_coverage_matches_dense_sampling_face_by_face() {
             let x = a.as_dvec3() + d * t;
             x.dot(dir) / x.length()
         };
+        // Solid angle seen within 1e-5 rad of a face boundary may land on either side (the
+        // tangent-plane walk works in single precision); it widens the tolerance.
+        let mut ambiguous = 0.0f64;
         for k in 0..n {
             let (t0, t1) = (k as f64 / n as f64, (k + 1) as f64 / n as f64);
             let mid = a.as_dvec3() + d * ((t0 + t1) * 0.5);
             let face = l.face_of_direction(mid.as_vec3());
-            want[face] += w as f64 / h * (sinpsi(t1) - sinpsi(t0));
+            let omega = w as f64 / h * (sinpsi(t1) - sinpsi(t0));
+            want[face] += omega;
+            let ring = &l.rings()[l.ring_of_face(face)];
+            let m = mid.normalize();
+            let theta = m.z.acos();
+            let dt = (theta - ring.cos_inner.acos())
+                .abs()
+                .min((theta - ring.cos_outer.acos()).abs());
+            let u = (m.y.atan2(m.x) - ring.phi0) / ring.sector_angle();
+            let dp = if ring.faces > 1 {
+                (u - u.round()).abs() * ring.sector_angle() * theta.sin()
+            } else {
+                1.0
+            };
+            if dt.min(dp) < 1e-5 {
+                ambiguous += omega.abs();
+            }
         }
         let total: f64 = want.iter().sum();
         for (i, &wv) in want.iter().enumerate() {
             let got = (1.0 - v[i] as f64) * l.faces()[i].solid_angle as f64;
             assert!(
-                (got - wv).abs() < 2e-3 * total + 1e-9,
+                (got - wv).abs() < 2e-3 * total + ambiguous + 1e-9,
                 "case {case} face {i}: got {got:e}, want {wv:e} (total {total:e})"
             );
         }
+    }
+}
+
+/// A strand seen end-on is its round end cap: a sphere of diameter w seen from distance ρ
+/// subtends 2π (1 - sqrt(1 - (w/2ρ)²)).
+#[test]
+fn strand_seen_end_on_shows_its_end_cap() {
+    let l = layout(1024);
+    let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Z);
+    for (rho, w) in [(1.0f32, 0.05f32), (0.2, 0.02), (0.05, 0.02)] {
+        let seg = Segment {
+            p0: Vec3::new(0.0, 0.0, rho),
+            p1: Vec3::new(0.0, 0.0, rho + 1.0),
+            width: w,
+            opacity: 1.0,
+        };
+        let got = removed(&l, &vis(&l, p, &[seg], &[], &Options::default()));
+        let s = (w / (2.0 * rho)) as f64;
+        let want = std::f64::consts::TAU * (1.0 - (1.0 - s * s).sqrt());
+        assert!(
+            (got - want).abs() < 0.05 * want,
+            "ρ={rho} w={w}: {got} vs {want}"
+        );
     }
 }
 
@@ -462,7 +532,7 @@ fn paper_model_subtracts_and_clamps() {
     // δV = s/d = 1 · 1 · 0.01 · 0.2 / 1, spread over the faces crossed.
     assert!((dv - 0.002).abs() < 1e-5, "total δV {dv}");
     let big = vis(&l, p, &[seg], &[], &opts(1e6));
-    assert!(big.iter().all(|&v| v >= 0.0) && big.iter().any(|&v| v == 0.0));
+    assert!(big.iter().all(|&v| v >= 0.0) && big.contains(&0.0));
 }
 
 #[test]

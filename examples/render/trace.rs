@@ -772,6 +772,34 @@ impl RtScene {
         best.result()
     }
 
+    /// As [`RtScene::closest_hit_range`], but only segments for which
+    /// `keep_segment` returns `true` can be hit (triangles always can). Used
+    /// by the render host to look past strands it has already composited.
+    pub fn closest_hit_filtered(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        keep_segment: impl Fn(&RtSegment) -> bool,
+    ) -> Option<(f32, Hit)> {
+        let tmin = t_min as f64;
+        let mut best = ClosestHit::new(t_max);
+        self.traverse(origin, dir, t_max, |prim, tm| {
+            match prim {
+                Prim::Seg { index, seg } => {
+                    if keep_segment(seg) {
+                        best.segment(seg, *index as usize, origin, dir, tmin);
+                    }
+                }
+                Prim::Tri { index, tri } => best.triangle(tri, *index as usize, origin, dir, tmin),
+            }
+            *tm = tm.min((best.t * (1.0 + 1e-6)) as f32);
+            false
+        });
+        best.result()
+    }
+
     /// Cosine-weighted hemisphere ambient occlusion at `p` with unit normal
     /// `n`: estimates `(1/pi) * integral V(w) cos(w, n) dw` with `rays`
     /// samples. No origin offset: rays start at `p`, with

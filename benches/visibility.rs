@@ -29,7 +29,7 @@ fn main() {
     println!("threads: {}", rayon::current_num_threads());
 
     // Shading points: 80% on strands (segment midpoints), 20% on the sphere's surface.
-    let n_points = if quick { 2000 } else { 10_000 };
+    let n_points = if quick { 250 } else { 1000 };
     let mut strand_pts = Vec::new();
     let mut surface_pts = Vec::new();
     for i in 0..n_points {
@@ -56,7 +56,7 @@ fn main() {
         let exact = Options::default();
         let reference = ao(&scene, &layout, &strand_pts, &surface_pts, &exact);
         // Brute force on a subset (it examines every segment).
-        let sub = if quick { 40 } else { 200 };
+        let sub = if quick { 25 } else { 100 };
         let (bs, bt) = (&strand_pts[..sub * 4 / 5], &surface_pts[..sub / 5]);
         let t = Instant::now();
         let stats: (u64, u64) = bs
@@ -105,6 +105,13 @@ fn main() {
                 "scene + far field 1.0",
                 Options {
                     far_field: Some(1.0),
+                    ..exact
+                },
+            ),
+            (
+                "scene + far field 2.0",
+                Options {
+                    far_field: Some(2.0),
                     ..exact
                 },
             ),

@@ -39,6 +39,22 @@ impl Node {
     }
 }
 
+/// Depth-first walk from the root: `visit(index, node)` handles a node (a leaf's primitives
+/// included) and returns whether to descend into its children (ignored for leaves).
+pub fn walk(nodes: &[Node], stack: &mut Vec<u32>, mut visit: impl FnMut(usize, &Node) -> bool) {
+    stack.clear();
+    if !nodes.is_empty() {
+        stack.push(0);
+    }
+    while let Some(i) = stack.pop() {
+        let n = &nodes[i as usize];
+        if visit(i as usize, n) && !n.is_leaf() {
+            stack.push(n.first + 1);
+            stack.push(n.first);
+        }
+    }
+}
+
 /// Primitives per leaf at most.
 const LEAF_SIZE: usize = 4;
 

@@ -6,7 +6,8 @@ use crate::igloo::Layout;
 use crate::projection::Frame;
 use crate::strands::Strands;
 use crate::visibility::{
-    end_flags, Options, PointKind, Query, Segment, ShadingPoint, Stats, Triangle, Workspace,
+    check_query, end_flags, Options, PointKind, Query, Segment, ShadingPoint, Stats, Triangle,
+    Workspace,
 };
 use crate::Error;
 use glam::Vec3;
@@ -139,15 +140,7 @@ impl Scene {
         ws: &mut Workspace,
         out: &mut [f32],
     ) -> Result<Stats, Error> {
-        point.validate()?;
-        opts.validate()?;
-        let need = layout.face_count() * point.hemispheres();
-        if out.len() < need {
-            return Err(Error::BufferTooSmall {
-                need,
-                got: out.len(),
-            });
-        }
+        let need = check_query(layout, &point, opts, out.len())?;
         let mut stack = std::mem::take(&mut ws.stack);
         let mut q = Query::new(layout, point, opts, ws);
         let p = point.position;
@@ -156,43 +149,32 @@ impl Scene {
         let culled =
             |n: &Node| (surface && n.max_height(p, point.axis) <= 0.0) || n.distance_sq(p) > max_d2;
 
-        stack.clear();
-        if !self.triangle_nodes.is_empty() {
-            stack.push(0);
-        }
-        while let Some(ni) = stack.pop() {
-            let n = &self.triangle_nodes[ni as usize];
+        accel::walk(&self.triangle_nodes, &mut stack, |_, n| {
             if culled(n) {
-                continue;
+                return false;
             }
             if n.is_leaf() {
                 for t in &self.triangles[n.first as usize..(n.first + n.count) as usize] {
                     q.triangle(t);
                 }
-            } else {
-                stack.push(n.first + 1);
-                stack.push(n.first);
             }
-        }
+            true
+        });
         q.begin_strands();
 
         let far = opts
             .far_field
             .map(|k| k * (std::f32::consts::TAU / layout.face_count() as f32).sqrt());
-        if !self.segment_nodes.is_empty() {
-            stack.push(0);
-        }
-        while let Some(ni) = stack.pop() {
-            let n = &self.segment_nodes[ni as usize];
+        accel::walk(&self.segment_nodes, &mut stack, |ni, n| {
             if culled(n) {
-                continue;
+                return false;
             }
             if let Some(limit) = far {
-                let c = &self.clusters[ni as usize];
+                let c = &self.clusters[ni];
                 let d = (c.center - p).length();
                 if c.radius < limit * d && n.distance_sq(p) > 0.0 {
                     q.cluster(c.center, c.radius, c.sigma, &c.tensor);
-                    continue;
+                    return false;
                 }
             }
             if n.is_leaf() {
@@ -204,11 +186,9 @@ impl Scene {
                         self.segment_ends[i],
                     );
                 }
-            } else {
-                stack.push(n.first + 1);
-                stack.push(n.first);
             }
-        }
+            true
+        });
         let stats = q.finish(&mut out[..need]);
         ws.stack = stack;
         Ok(stats)

@@ -841,6 +841,23 @@ fn closest_on_triangle(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     a + ab * (vb * denom) + ac * (vc * denom)
 }
 
+/// Check a query's point and options and that an output of `out_len` values holds its result;
+/// returns the number of values (`F` per hemisphere).
+pub(crate) fn check_query(
+    layout: &Layout,
+    point: &ShadingPoint,
+    opts: &Options,
+    out_len: usize,
+) -> Result<usize, Error> {
+    point.validate()?;
+    opts.validate()?;
+    let need = layout.face_count() * point.hemispheres();
+    if out_len < need {
+        return Err(Error::BufferTooSmall { need, got: out_len });
+    }
+    Ok(need)
+}
+
 /// Per-face visibility at one point from the given segments and triangles, examining all of
 /// them (no hierarchy): the reference path that a prepared [`crate::Scene`] must match.
 ///
@@ -858,15 +875,7 @@ pub fn visibility_brute_force(
     ws: &mut Workspace,
     out: &mut [f32],
 ) -> Result<Stats, Error> {
-    point.validate()?;
-    opts.validate()?;
-    let need = layout.face_count() * point.hemispheres();
-    if out.len() < need {
-        return Err(Error::BufferTooSmall {
-            need,
-            got: out.len(),
-        });
-    }
+    let need = check_query(layout, &point, opts, out.len())?;
     if let Some(s) = strands {
         if s.len() != segments.len() {
             return Err(Error::invalid("strand id count differs from segment count"));

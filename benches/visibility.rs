@@ -1,7 +1,9 @@
 //! Visibility per shading point on the paper's scene size: 10,000 strands x 32 segments of
 //! random hair on a sphere (plus the sphere and a ground plane as opaque triangles).
 //! Prints shading points per second (all cores, rayon) and what each point examined, for the
-//! brute-force path and the prepared scene with and without far-field aggregation.
+//! brute-force path and the prepared scene, exact and with each far field (clusters of the
+//! BVH, or cones through the density grid; `far/pt` counts either), and the mean AO error
+//! of each against the exact scene.
 //!
 //! Run: `cargo bench --bench visibility` (add `-- --quick` for a shorter run).
 
@@ -18,13 +20,16 @@ fn main() {
     let t0 = Instant::now();
     let built = BuiltinScene::new(&BuiltinParams::default());
     let segs: Vec<(u32, Segment)> = built.strands.segments().collect();
-    let scene = Scene::new(built.strands.clone(), built.triangles.clone()).unwrap();
+    let scene = Scene::new(built.strands.clone(), built.triangles.clone())
+        .unwrap()
+        .with_density(128);
     println!(
-        "scene: {} strands, {} segments, {} triangles; prepared in {:.1} ms",
+        "scene: {} strands, {} segments, {} triangles; prepared in {:.1} ms (density grid {:.1} MB)",
         built.strands.len(),
         scene.segment_count(),
         scene.triangle_count(),
-        t0.elapsed().as_secs_f64() * 1e3
+        t0.elapsed().as_secs_f64() * 1e3,
+        scene.density().map_or(0, |d| d.memory()) as f64 / 1e6
     );
     println!("threads: {}", rayon::current_num_threads());
 
@@ -49,7 +54,7 @@ fn main() {
     println!();
     println!(
         "{:<6} {:<28} {:>12} {:>10} {:>10} {:>10} {:>12}",
-        "F", "method", "points/s", "segs/pt", "clust/pt", "tris/pt", "mean |ΔAO|"
+        "F", "method", "points/s", "segs/pt", "far/pt", "tris/pt", "mean |ΔAO|"
     );
     for f in [256u32, 1024] {
         let layout = Layout::new(LayoutParams::new(f)).unwrap();
@@ -115,6 +120,20 @@ fn main() {
                     ..exact
                 },
             ),
+            (
+                "scene + density beyond 0.2",
+                Options {
+                    density_beyond: Some(0.2),
+                    ..exact
+                },
+            ),
+            (
+                "scene + density beyond 0.1",
+                Options {
+                    density_beyond: Some(0.1),
+                    ..exact
+                },
+            ),
         ] {
             let t = Instant::now();
             let (got, st) = ao_stats(&scene, &layout, &strand_pts, &surface_pts, &opts);
@@ -160,7 +179,11 @@ fn ao_stats(
                 let s = scene.visibility(l, *p, o, ws, out).unwrap();
                 (
                     ambient_occlusion(l, *p, out),
-                    (s.segments as u64, s.clusters as u64, s.triangles as u64),
+                    (
+                        s.segments as u64,
+                        s.clusters as u64 + s.cones as u64,
+                        s.triangles as u64,
+                    ),
                 )
             },
         )

@@ -130,6 +130,8 @@ fn ring_piece(
 pub struct Polygon {
     corners: [Vec2; Polygon::MAX],
     planes: [(glam::DVec2, f64); Polygon::MAX],
+    /// Per edge: the angle `α` of its normal and `sqrt(1 + d²)`, for the closed-form integral.
+    edges: [(f64, f64); Polygon::MAX],
     count: usize,
 }
 
@@ -166,7 +168,9 @@ impl Polygon {
             if !(len > 0.0) || !c.is_finite() {
                 return None;
             }
-            poly.planes[i] = (normal / len, c / len);
+            let (n, d) = (normal / len, c / len);
+            poly.planes[i] = (n, d);
+            poly.edges[i] = (n.y.atan2(n.x), (1.0 + d * d).sqrt());
         }
         // Degenerate (no area): the inside point lies on an edge line.
         if poly.planes[..n]
@@ -220,23 +224,21 @@ impl Polygon {
     /// `∫ g(r_e(φ)) dφ` over `[a, b]` for edge `e`'s line `r_e(φ) = c / (n·u(φ))`, in closed form:
     /// with `x = φ - α` (α the normal's angle) and `d` the line's distance from the origin,
     /// `g = 1 - |cos x| / sqrt(cos² x + d²)`, whose integral is `Δφ ∓ Δ asin(sin x / sqrt(1 + d²))`.
-    fn edge_integral(&self, e: usize, a: f64, b: f64) -> f64 {
-        let (n, d) = self.planes[e];
-        let alpha = n.y.atan2(n.x);
-        let k = (1.0 + d * d).sqrt();
-        let sign = ((a + b) * 0.5 - alpha).cos().signum();
+    /// `sign` is that of `cos(φ - α)` over the interval: +1 for the far edge, -1 for the near.
+    fn edge_integral(&self, e: usize, a: f64, b: f64, sign: f64) -> f64 {
+        let (alpha, k) = self.edges[e];
         let f = |phi: f64| ((phi - alpha).sin() / k).clamp(-1.0, 1.0).asin();
         (b - a) - sign * (f(b) - f(a))
     }
 
     /// Azimuths in `(a, b)` where edge `e`'s line crosses the circle of radius `r`.
     fn circle_crossings(&self, e: usize, r: f64, a: f64, b: f64, out: &mut Vec<f64>) {
-        let (n, c) = self.planes[e];
+        let c = self.planes[e].1;
         let d = c.abs();
         if d >= r || r.is_infinite() {
             return;
         }
-        let alpha = n.y.atan2(n.x) + if c < 0.0 { std::f64::consts::PI } else { 0.0 };
+        let alpha = self.edges[e].0 + if c < 0.0 { std::f64::consts::PI } else { 0.0 };
         let h = (d / r).acos();
         for base in [alpha - h, alpha + h] {
             // Bring into [a, a + 2π) and keep if inside (a, b).
@@ -288,10 +290,10 @@ fn sector_integral(poly: &Polygon, cuts: &[f64], r_in: f64, r_out: f64, a: f64, 
                 let outer = if far >= r_out {
                     g_out * (t - s)
                 } else {
-                    poly.edge_integral(far_edge, s, t)
+                    poly.edge_integral(far_edge, s, t, 1.0)
                 };
                 let inner = match near_edge {
-                    Some(e) if near > r_in => poly.edge_integral(e, s, t),
+                    Some(e) if near > r_in => poly.edge_integral(e, s, t, -1.0),
                     _ => g_in * (t - s),
                 };
                 total += outer - inner;

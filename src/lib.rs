@@ -31,6 +31,7 @@
 pub mod accel;
 pub mod builtin;
 pub mod coverage;
+pub mod density;
 mod hash;
 pub mod igloo;
 mod math;

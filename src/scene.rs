@@ -2,6 +2,7 @@
 //! visibility queries; and what a shader needs from the faces.
 
 use crate::accel::{self, Cluster, Node};
+use crate::density::DensityGrid;
 use crate::igloo::Layout;
 use crate::projection::Frame;
 use crate::strands::Strands;
@@ -43,6 +44,7 @@ pub struct Scene {
     clusters: Vec<Cluster>,
     triangles: Vec<Triangle>,
     triangle_nodes: Vec<Node>,
+    density: Option<DensityGrid>,
 }
 
 impl Scene {
@@ -118,7 +120,21 @@ impl Scene {
             clusters,
             triangles: torder.iter().map(|&i| triangles[i as usize]).collect(),
             triangle_nodes,
+            density: None,
         })
+    }
+
+    /// Add a density grid of the strands for the far field ([`Options::density_beyond`]), with
+    /// `resolution` voxels (at most [`crate::density::MAX_RESOLUTION`]) along the longest side
+    /// of the strands' bounds.
+    pub fn with_density(mut self, resolution: u32) -> Scene {
+        self.density = Some(DensityGrid::new(&self.segments, resolution));
+        self
+    }
+
+    /// The density grid, if the scene has one.
+    pub fn density(&self) -> Option<&DensityGrid> {
+        self.density.as_ref()
     }
 
     /// Number of segments.
@@ -141,16 +157,29 @@ impl Scene {
         out: &mut [f32],
     ) -> Result<Stats, Error> {
         let need = check_query(layout, &point, opts, out.len())?;
+        let density = match (opts.density_beyond, &self.density) {
+            (None, _) => None,
+            (Some(r), Some(grid)) => Some((grid, r)),
+            (Some(_), None) => {
+                return Err(Error::invalid(
+                    "density_beyond needs a scene built with Scene::with_density",
+                ))
+            }
+        };
         let mut stack = std::mem::take(&mut ws.stack);
         let mut q = Query::new(layout, point, opts, ws);
         let p = point.position;
         let surface = point.kind == PointKind::Surface;
-        let max_d2 = opts.max_distance * opts.max_distance;
-        let culled =
-            |n: &Node| (surface && n.max_height(p, point.axis) <= 0.0) || n.distance_sq(p) > max_d2;
+        // Triangles count out to the AO radius; segments only to where the density takes over.
+        let reach = opts
+            .max_distance
+            .min(density.map_or(f32::INFINITY, |d| d.1));
+        let culled = |n: &Node, r: f32| {
+            (surface && n.max_height(p, point.axis) <= 0.0) || n.distance_sq(p) > r * r
+        };
 
         accel::walk(&self.triangle_nodes, &mut stack, |_, n| {
-            if culled(n) {
+            if culled(n, opts.max_distance) {
                 return false;
             }
             if n.is_leaf() {
@@ -164,9 +193,10 @@ impl Scene {
 
         let far = opts
             .far_field
+            .filter(|_| density.is_none())
             .map(|k| k * (std::f32::consts::TAU / layout.face_count() as f32).sqrt());
         accel::walk(&self.segment_nodes, &mut stack, |ni, n| {
-            if culled(n) {
+            if culled(n, reach) {
                 return false;
             }
             if let Some(limit) = far {
@@ -189,6 +219,9 @@ impl Scene {
             }
             true
         });
+        if let Some((grid, from)) = density {
+            q.density(grid, from);
+        }
         let stats = q.finish(&mut out[..need]);
         ws.stack = stack;
         Ok(stats)
@@ -231,6 +264,7 @@ impl Scene {
                     segments: a.segments + b.segments,
                     clusters: a.clusters + b.clusters,
                     triangles: a.triangles + b.triangles,
+                    cones: a.cones + b.cones,
                 })
             })
     }

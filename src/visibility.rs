@@ -200,6 +200,11 @@ pub struct Options {
     /// angular radius is below this fraction of a face's angular size is projected as one
     /// density. `None` turns it off (the result then equals the brute-force path).
     pub far_field: Option<f32>,
+    /// Far field from the prepared scene's density grid ([`crate::Scene::with_density`]):
+    /// segments farther than this distance are not projected one by one; instead each face is
+    /// traced as a cone through the grid from this distance on, and multiplied by `exp(-τ)`.
+    /// `None` (the default) projects every segment. Replaces `far_field` when both are set.
+    pub density_beyond: Option<f32>,
     /// Seed of the frame rotation and the hashed selections.
     pub seed: u32,
     /// Turn each point's frame about its axis by a hashed angle (the paper's anti-aliasing).
@@ -217,6 +222,7 @@ impl Default for Options {
             distance_selection: None,
             max_distance: f32::INFINITY,
             far_field: None,
+            density_beyond: None,
             seed: 0,
             rotate_frame: true,
             occluders_hide_strands: true,
@@ -246,6 +252,11 @@ impl Options {
                 return Err(Error::invalid("far_field must be finite and > 0"));
             }
         }
+        if let Some(r) = self.density_beyond {
+            if !(r > 0.0 && r.is_finite()) {
+                return Err(Error::invalid("density_beyond must be finite and > 0"));
+            }
+        }
         if let Model::Paper { strength } = self.model {
             if !(strength >= 0.0 && strength.is_finite()) {
                 return Err(Error::invalid("paper strength must be finite and >= 0"));
@@ -264,6 +275,8 @@ pub struct Stats {
     pub clusters: u32,
     /// Triangles projected.
     pub triangles: u32,
+    /// Faces traced through the density far field.
+    pub cones: u32,
 }
 
 /// A triangle as projected at the current point, kept for the strands-behind test.
@@ -330,6 +343,8 @@ enum Splat {
     /// Subtracted directly (the paper model), this much visibility in all.
     Paper(f32),
 }
+/// Density far field: each step along a face's cone is this many times the cone's width.
+const CONE_STEP: f32 = 1.5;
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 8;
 
@@ -343,6 +358,9 @@ pub(crate) struct Query<'a> {
     faces: usize,
     /// Angular size of a face (square root of its solid angle), in radians.
     face_angle: f32,
+    /// Segments are clipped to this distance: the AO radius, or where the density far field
+    /// takes over.
+    clip_radius: f32,
     pub(crate) stats: Stats,
 }
 
@@ -373,6 +391,9 @@ impl<'a> Query<'a> {
             ws,
             faces,
             face_angle: (std::f32::consts::TAU / faces as f32).sqrt(),
+            clip_radius: opts
+                .max_distance
+                .min(opts.density_beyond.unwrap_or(f32::INFINITY)),
             stats: Stats::default(),
         }
     }
@@ -486,8 +507,8 @@ impl<'a> Query<'a> {
         }
         let (mut a, mut b) = (self.local(seg.p0), self.local(seg.p1));
         let (end0, end1) = (a, b);
-        if opts.max_distance.is_finite() {
-            match clip_to_sphere(a, b, opts.max_distance) {
+        if self.clip_radius.is_finite() {
+            match clip_to_sphere(a, b, self.clip_radius) {
                 Some((ca, cb)) => (a, b) = (ca, cb),
                 None => return,
             }
@@ -542,7 +563,7 @@ impl<'a> Query<'a> {
             }
         }
         for (flag, e, out) in [(END_P0, end0, -dir), (END_P1, end1, dir)] {
-            if ends & flag != 0 && e.length() <= opts.max_distance {
+            if ends & flag != 0 && e.length() <= self.clip_radius {
                 omega_all += self.cap(e, out, seg.width);
             }
         }
@@ -757,6 +778,52 @@ impl<'a> Query<'a> {
             Model::Paper { strength } => Splat::Paper(strength * sigma / dist),
         };
         self.splat(c, (0.6 * radius / dist).atan(), omega, into);
+    }
+
+    /// The far field from a density grid: every face not yet blocked is traced as a cone from
+    /// distance `from` to the AO radius (or to the first triangle along its centre), and its
+    /// optical depth added.
+    pub(crate) fn density(&mut self, grid: &crate::density::DensityGrid, from: f32) {
+        let x = self.point.position;
+        for hemi in 0..self.hemispheres() {
+            for (i, face) in self.layout.faces().iter().enumerate() {
+                let f = hemi * self.faces + i;
+                if self.ws.vis[f] <= 0.0 {
+                    continue;
+                }
+                let mut to = self.opts.max_distance;
+                if self.ws.head[f] != NONE {
+                    let m = project(face.direction);
+                    to = to.min(self.occluder_distance(f, m));
+                }
+                let v = self.frame.to_world(face.direction, hemi);
+                self.ws.tau[f] += grid.optical_depth(x, v, from, to, self.face_angle, CONE_STEP);
+                self.stats.cones += 1;
+            }
+        }
+    }
+
+    /// Distance along the unit direction of tangent-plane point `m` to the nearest triangle
+    /// listed in `face` that contains it (infinity if none).
+    fn occluder_distance(&self, face: usize, m: Vec2) -> f32 {
+        let mut best = f32::INFINITY;
+        let mut l = self.ws.head[face];
+        let len = Vec3::new(m.x, m.y, 1.0).length();
+        while l != NONE {
+            let (tri, next) = self.ws.links[l as usize];
+            let t = &self.ws.projected[tri as usize];
+            if t.poly.contains(m) {
+                let denom = t.normal.dot(Vec3::new(m.x, m.y, 1.0));
+                if denom != 0.0 {
+                    let z = t.offset / denom;
+                    if z > 0.0 {
+                        best = best.min(z * len);
+                    }
+                }
+            }
+            l = next;
+        }
+        best
     }
 
     /// Finish: write the per-face visibility into `out` (`F` values per hemisphere).

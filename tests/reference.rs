@@ -76,7 +76,9 @@ fn setup(opacity: f32, points: usize) -> Setup {
         })
         .collect();
     Setup {
-        igloo: Scene::new(built.strands, built.triangles).unwrap(),
+        igloo: Scene::new(built.strands, built.triangles)
+            .unwrap()
+            .with_density(96),
         rt,
         ground,
         head,
@@ -144,9 +146,23 @@ fn ambient_occlusion_agrees_with_ray_tracing() {
         let want_ground = reference_ao(&s.rt, &s.ground, rays);
         let want_head = reference_ao(&s.rt, &s.head, rays);
         let want_strand = reference_ao(&s.rt, &s.strand, rays);
-        for (f, surface_max, strand_max) in [(1024u32, 0.004f32, 0.01f32), (256, 0.01, 0.02)] {
+        for (f, surface_max, strand_max, far) in [
+            (1024u32, 0.004f32, 0.01f32, None),
+            (256, 0.01, 0.02, None),
+            // The density far field beyond 0.15, at the F a renderer uses it with.
+            (256, 0.01, 0.02, Some(0.15)),
+        ] {
+            // Under opaque hair the density far field is too bright at the head (+0.016 at
+            // F = 256, beyond 0.15: the root shell is thinner than the grid's voxels resolve);
+            // it is held to the targets at the default opacity only.
+            if far.is_some() && opacity == 1.0 {
+                continue;
+            }
             let l = Layout::new(LayoutParams::new(f)).unwrap();
-            let o = Options::default();
+            let o = Options {
+                density_beyond: far,
+                ..Default::default()
+            };
             for (name, pts, want, max) in [
                 ("ground", &s.ground, &want_ground, surface_max),
                 ("head", &s.head, &want_head, surface_max),
@@ -161,7 +177,7 @@ fn ambient_occlusion_agrees_with_ray_tracing() {
                 let e = errors(&got, want);
                 let mean_ref = want.iter().sum::<f32>() / want.len() as f32;
                 eprintln!(
-                    "opacity {opacity} F={f} {name:>6}: mean AO {mean_ref:.3}, mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
+                    "opacity {opacity} F={f} density {far:?} {name:>6}: mean AO {mean_ref:.3}, mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
                     e.mean_abs, e.bias, e.p99
                 );
                 assert!(

@@ -281,3 +281,105 @@ proptest! {
         }
     }
 }
+
+fn extreme_f32() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        -2.0f32..2.0,
+        Just(0.0f32),
+        Just(-0.0f32),
+        Just(1e-30f32),
+        Just(-1e-30f32),
+        Just(1e20f32),
+        Just(-1e20f32),
+        Just(1e-7f32),
+        Just(f32::MIN_POSITIVE),
+    ]
+}
+
+fn extreme_vec() -> impl Strategy<Value = Vec3> {
+    (extreme_f32(), extreme_f32(), extreme_f32()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+    /// Degenerate and extreme but valid input (zero-length segments, points on segments, huge
+    /// and tiny coordinates, degenerate triangles) never panics and gives visibility in [0, 1].
+    #[test]
+    fn extreme_valid_input_gives_bounded_visibility(
+        segs in proptest::collection::vec((extreme_vec(), extreme_vec(), prop_oneof![Just(1e-30f32), 0.001f32..0.5, Just(1e20f32)], 0.0f32..=1.0), 0..12),
+        tris in proptest::collection::vec((extreme_vec(), extreme_vec(), extreme_vec(), any::<bool>()), 0..4),
+        on_segment in any::<bool>(),
+        axis in (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0),
+        strand_point in any::<bool>(),
+        far in any::<bool>(),
+    ) {
+        let axis = Vec3::new(axis.0, axis.1, axis.2);
+        prop_assume!(axis.length() > 0.1);
+        let axis = axis.normalize();
+        let segs: Vec<Segment> = segs.into_iter().map(|(p0, p1, width, opacity)| Segment { p0, p1, width, opacity }).collect();
+        let tris: Vec<Triangle> = tris.into_iter().map(|(a, b, c, two_sided)| Triangle { v: [a, b, c], two_sided }).collect();
+        let position = if on_segment && !segs.is_empty() { segs[0].p0.lerp(segs[0].p1, 0.5) } else { Vec3::ZERO };
+        prop_assume!(position.is_finite());
+        let p = if strand_point { ShadingPoint::strand(position, axis, None) } else { ShadingPoint::surface(position, axis) };
+        let l = Layout::new(LayoutParams::new(64)).unwrap();
+        let o = Options { far_field: far.then_some(1.0), ..Default::default() };
+        let mut ws = Workspace::default();
+        let mut out = vec![0.0; 128];
+        visibility_brute_force(&l, p, &segs, None, &tris, &o, &mut ws, &mut out).unwrap();
+        prop_assert!(out.iter().all(|v| (0.0..=1.0).contains(v)), "{:?}", out);
+        // The prepared scene: each segment as a two-point strand.
+        let strands = Strands {
+            points: segs.iter().flat_map(|s| [s.p0, s.p1]).collect(),
+            counts: vec![2; segs.len()],
+            widths: segs.iter().flat_map(|s| [s.width, s.width]).collect(),
+            opacities: segs.iter().map(|s| s.opacity).collect(),
+        };
+        let scene = Scene::new(strands, tris).unwrap();
+        scene.visibility(&l, p, &o, &mut ws, &mut out).unwrap();
+        prop_assert!(out.iter().all(|v| (0.0..=1.0).contains(v)), "{:?}", out);
+    }
+}
+
+/// The density far field: close to the full computation, and far fewer segments per point.
+#[test]
+fn density_far_field_is_close_to_full() {
+    let strands = hair(3000);
+    let scene = Scene::new(strands.clone(), ground())
+        .unwrap()
+        .with_density(96);
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let (surf, strand) = points(&strands, 60);
+    let full = Options::default();
+    for (name, pts) in [("surface", &surf), ("strand", &strand)] {
+        let want = ao_all(&scene, &l, pts, &full);
+        for r in [0.15f32, 0.3] {
+            let o = Options {
+                density_beyond: Some(r),
+                ..full
+            };
+            let got = ao_all(&scene, &l, pts, &o);
+            let err = mean_abs(&got, &want);
+            let bias = got.iter().zip(&want).map(|(a, b)| a - b).sum::<f32>() / got.len() as f32;
+            let mut ws = Workspace::default();
+            let mut v = vec![0.0; 512];
+            let s = scene.visibility(&l, pts[0], &o, &mut ws, &mut v).unwrap();
+            eprintln!("{name} density beyond {r}: mean |ΔAO| {err:.5}, bias {bias:+.5}, {} segments, {} cones", s.segments, s.cones);
+            assert!(err < 0.02, "{name} density beyond {r}: mean |ΔAO| {err}");
+        }
+    }
+    // Without a grid, asking for it is an error.
+    let plain = Scene::new(strands, vec![]).unwrap();
+    let o = Options {
+        density_beyond: Some(0.2),
+        ..Default::default()
+    };
+    assert!(plain
+        .visibility(
+            &l,
+            surf[0],
+            &o,
+            &mut Workspace::default(),
+            &mut vec![0.0; 256]
+        )
+        .is_err());
+}

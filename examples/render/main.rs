@@ -24,14 +24,17 @@ use std::time::{Duration, Instant};
 use trace::{Hit, RtScene, RtSegment, RtTriangle};
 
 const USAGE: &str = "\
-usage: render [--width W] [--height H] [--spp N] [--faces F] [--far-field K|off]
-              [--threads N] [--out PATH.png]
+usage: render [--width W] [--height H] [--spp N] [--faces F] [--density R|off]
+              [--far-field K|off] [--threads N] [--out PATH.png]
 
   --width W        image width in pixels (default 720)
   --height H       image height in pixels (default 486)
   --spp N          primary samples per pixel, stratified (default 1: the pixel centre)
   --faces F        igloo faces per hemisphere (default 256)
-  --far-field K    far-field cluster threshold, in face sizes; `off` disables it (default 2.0)
+  --density R      far field from a density grid beyond distance R (scene units);
+                   `off` projects every segment (default 0.1)
+  --far-field K    far field from BVH clusters smaller than K faces, used when --density
+                   is off; `off` disables it (default off)
   --threads N      worker threads (default: all cores)
   --out PATH       output image; only .png is supported (default igloo.png)";
 
@@ -43,6 +46,8 @@ const MAX_SPP: u32 = 4_096;
 const MAX_LAYERS: usize = 8;
 /// Transmittance below which compositing stops.
 const MIN_TRANSMITTANCE: f32 = 0.01;
+/// Voxels along the longest side of the density grid (128: ~18 MB for the built-in scene).
+const DENSITY_RESOLUTION: u32 = 128;
 /// Seed of the per-pixel sample pattern.
 const PIXEL_SEED: u32 = 0x1e1_0000;
 
@@ -54,6 +59,7 @@ struct Args {
     spp: u32,
     faces: u32,
     far_field: Option<f32>,
+    density: Option<f32>,
     threads: Option<usize>,
     out: PathBuf,
 }
@@ -65,7 +71,8 @@ impl Default for Args {
             height: 486,
             spp: 1,
             faces: 256,
-            far_field: Some(2.0),
+            far_field: None,
+            density: Some(0.1),
             threads: None,
             out: PathBuf::from("igloo.png"),
         }
@@ -97,6 +104,7 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             "--spp",
             "--faces",
             "--far-field",
+            "--density",
             "--threads",
             "--out",
         ];
@@ -113,7 +121,8 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             "--spp" => a.spp = parse_count(&flag, &value, 1, MAX_SPP)?,
             "--faces" => a.faces = parse_count(&flag, &value, 1, igloo::MAX_FACES)?,
             "--threads" => a.threads = Some(parse_count(&flag, &value, 1, 4_096)? as usize),
-            "--far-field" => a.far_field = parse_far_field(&value)?,
+            "--far-field" => a.far_field = parse_optional(&flag, &value)?,
+            "--density" => a.density = parse_optional(&flag, &value)?,
             "--out" => a.out = parse_out(&value)?,
             _ => unreachable!("flag checked against the known list"),
         }
@@ -131,15 +140,15 @@ fn parse_count(flag: &str, value: &str, lo: u32, hi: u32) -> Result<u32, String>
     }
 }
 
-/// A finite positive number, or `off` / `none` for no far field.
-fn parse_far_field(value: &str) -> Result<Option<f32>, String> {
+/// A finite positive number, or `off` / `none`.
+fn parse_optional(flag: &str, value: &str) -> Result<Option<f32>, String> {
     if value.eq_ignore_ascii_case("off") || value.eq_ignore_ascii_case("none") {
         return Ok(None);
     }
     match value.parse::<f32>() {
         Ok(k) if k > 0.0 && k.is_finite() => Ok(Some(k)),
         _ => Err(format!(
-            "`--far-field` must be a finite number > 0 or `off`, got `{value}`"
+            "`{flag}` must be a finite number > 0 or `off`, got `{value}`"
         )),
     }
 }
@@ -231,9 +240,13 @@ impl Renderer {
             .map(|t| RtTriangle { v: t.v })
             .collect();
         let rt = RtScene::new(segments, triangles);
-        let scene = Scene::new(built.strands, built.triangles)?;
+        let mut scene = Scene::new(built.strands, built.triangles)?;
+        if args.density.is_some() {
+            scene = scene.with_density(DENSITY_RESOLUTION);
+        }
         let opts = Options {
             far_field: args.far_field,
+            density_beyond: args.density,
             ..Default::default()
         };
         let camera = Camera::look_at(
@@ -589,6 +602,8 @@ mod tests {
             &["--faces", "0"],
             &["--far-field", "nan"],
             &["--far-field", "-1"],
+            &["--density", "0"],
+            &["--density", "inf"],
             &["--threads", "0"],
             &["--out", "a.pfm"],
             &["--out", "png"],

@@ -158,18 +158,7 @@ pub fn clusters(nodes: &[Node], prims: &[(Vec3, f32, Vec3)]) -> Vec<Cluster> {
         };
         if n.is_leaf() {
             for &(m, s, d) in &prims[n.first as usize..(n.first + n.count) as usize] {
-                add(
-                    s,
-                    m,
-                    [
-                        d.x * d.x,
-                        d.y * d.y,
-                        d.z * d.z,
-                        d.x * d.y,
-                        d.x * d.z,
-                        d.y * d.z,
-                    ],
-                );
+                add(s, m, crate::math::outer(d));
             }
         } else {
             for c in [n.first as usize, n.first as usize + 1] {

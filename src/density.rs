@@ -10,6 +10,7 @@
 //! cone: at distance `t` it is `t a` across, and samples the level whose voxels are that big,
 //! so each step averages the density over the face's cross-section.
 
+use crate::math::{mean_sin, outer, Tensor};
 use crate::visibility::Segment;
 use glam::{UVec3, Vec3};
 
@@ -22,7 +23,7 @@ struct Level {
     sigma: Vec<f32>,
     /// Per voxel: xx, yy, zz, xy, xz, yz of the mean direction tensor. Level 0 keeps none (it
     /// would be six times the size of its densities) and borrows level 1's.
-    tensor: Vec<[f32; 6]>,
+    tensor: Vec<Tensor>,
 }
 
 /// The density pyramid of a set of strands.
@@ -63,15 +64,7 @@ impl DensityGrid {
             if !(len > 0.0) {
                 continue;
             }
-            let dir = d / len;
-            let t = [
-                dir.x * dir.x,
-                dir.y * dir.y,
-                dir.z * dir.z,
-                dir.x * dir.y,
-                dir.x * dir.z,
-                dir.y * dir.z,
-            ];
+            let t = outer(d / len);
             let steps = ((2.0 * len / voxel).ceil() as usize).max(1);
             let mass = seg.opacity * seg.width * len / steps as f32;
             for k in 0..steps {
@@ -169,18 +162,14 @@ impl DensityGrid {
         if s == 0.0 {
             return 0.0;
         }
-        let [xx, yy, zz, xy, xz, yz] = if level == 0 {
+        let t = if level == 0 {
             let up = &self.levels[1];
             let c = c / 2;
-            up.tensor[((c.z * up.dims.y + c.y) * up.dims.x + c.x) as usize]
+            &up.tensor[((c.z * up.dims.y + c.y) * up.dims.x + c.x) as usize]
         } else {
-            l.tensor[((c.z * l.dims.y + c.y) * l.dims.x + c.x) as usize]
+            &l.tensor[((c.z * l.dims.y + c.y) * l.dims.x + c.x) as usize]
         };
-        let vtv = xx * v.x * v.x
-            + yy * v.y * v.y
-            + zz * v.z * v.z
-            + 2.0 * (xy * v.x * v.y + xz * v.x * v.z + yz * v.y * v.z);
-        s * (1.0 - vtv).max(0.0).sqrt()
+        s * mean_sin(t, v)
     }
 }
 

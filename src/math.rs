@@ -36,6 +36,36 @@ pub fn atan2(y: f32, x: f32) -> f32 {
     r.copysign(y)
 }
 
+/// A symmetric 3x3 direction tensor `d dᵀ` (or a weighted mean of them) as xx, yy, zz, xy, xz,
+/// yz: the far fields keep one per cluster or voxel to know how segments are oriented.
+pub type Tensor = [f32; 6];
+
+/// `d dᵀ` of a unit direction.
+#[inline]
+pub fn outer(d: glam::Vec3) -> Tensor {
+    [
+        d.x * d.x,
+        d.y * d.y,
+        d.z * d.z,
+        d.x * d.y,
+        d.x * d.z,
+        d.y * d.z,
+    ]
+}
+
+/// The mean `sin` of the angle between unit direction `v` and segments whose mean `d dᵀ` is
+/// `t`, estimated as `sqrt(1 - vᵀ t v)` (the root of the mean `sin²`): it scales their
+/// apparent area seen from `v`.
+#[inline]
+pub fn mean_sin(t: &Tensor, v: glam::Vec3) -> f32 {
+    let [xx, yy, zz, xy, xz, yz] = *t;
+    let q = xx * v.x * v.x
+        + yy * v.y * v.y
+        + zz * v.z * v.z
+        + 2.0 * (xy * v.x * v.y + xz * v.x * v.z + yz * v.y * v.z);
+    (1.0 - q).max(0.0).sqrt()
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

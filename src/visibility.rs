@@ -765,12 +765,7 @@ impl<'a> Query<'a> {
         }
         self.stats.clusters += 1;
         let v = (center - self.point.position) / dist;
-        let [xx, yy, zz, xy, xz, yz] = *tensor;
-        let q = xx * v.x * v.x
-            + yy * v.y * v.y
-            + zz * v.z * v.z
-            + 2.0 * (xy * v.x * v.y + xz * v.x * v.z + yz * v.y * v.z);
-        let sin_gamma = (1.0 - q).max(0.0).sqrt();
+        let sin_gamma = crate::math::mean_sin(tensor, v);
         let omega = sigma * sin_gamma / (dist * dist);
         // Spread over the cluster's disc (0.6 of its bounding radius: most of its mass).
         let into = match self.opts.model {

@@ -225,10 +225,20 @@ impl Polygon {
     /// with `x = φ - α` (α the normal's angle) and `d` the line's distance from the origin,
     /// `g = 1 - |cos x| / sqrt(cos² x + d²)`, whose integral is `Δφ ∓ Δ asin(sin x / sqrt(1 + d²))`.
     /// `sign` is that of `cos(φ - α)` over the interval: +1 for the far edge, -1 for the near.
-    fn edge_integral(&self, e: usize, a: f64, b: f64, sign: f64) -> f64 {
+    /// The antiderivative's values are cached per edge: consecutive intervals share ends.
+    fn edge_integral(&self, e: usize, a: f64, b: f64, sign: f64, cache: &mut EdgeCache) -> f64 {
         let (alpha, k) = self.edges[e];
-        let f = |phi: f64| ((phi - alpha).sin() / k).clamp(-1.0, 1.0).asin();
-        (b - a) - sign * (f(b) - f(a))
+        let mut f = |phi: f64| {
+            let slot = &mut cache.0[e];
+            if slot.0 == phi {
+                return slot.1;
+            }
+            let v = ((phi - alpha).sin() / k).clamp(-1.0, 1.0).asin();
+            *slot = (phi, v);
+            v
+        };
+        let fa = f(a);
+        (b - a) - sign * (f(b) - fa)
     }
 
     /// Azimuths in `(a, b)` where edge `e`'s line crosses the circle of radius `r`.
@@ -272,10 +282,27 @@ fn g(r: f64) -> f64 {
     }
 }
 
+/// The last azimuth each edge's antiderivative was evaluated at, and its value.
+struct EdgeCache([(f64, f64); Polygon::MAX]);
+
+impl EdgeCache {
+    fn new() -> Self {
+        EdgeCache([(f64::NAN, 0.0); Polygon::MAX])
+    }
+}
+
 /// The covered solid angle of the polygon within azimuths `[a, b]` and radii `[r_in, r_out]`,
 /// given every azimuth in `(a, b)` where the bounding edges or the clamping change (corner
 /// azimuths, edge-circle crossings), sorted. Each piece between them integrates in closed form.
-fn sector_integral(poly: &Polygon, cuts: &[f64], r_in: f64, r_out: f64, a: f64, b: f64) -> f64 {
+fn sector_integral(
+    poly: &Polygon,
+    cuts: &[f64],
+    r_in: f64,
+    r_out: f64,
+    a: f64,
+    b: f64,
+    cache: &mut EdgeCache,
+) -> f64 {
     let (g_in, g_out) = (g(r_in), g(r_out));
     let mut total = 0.0;
     let mut s = a;
@@ -290,10 +317,10 @@ fn sector_integral(poly: &Polygon, cuts: &[f64], r_in: f64, r_out: f64, a: f64, 
                 let outer = if far >= r_out {
                     g_out * (t - s)
                 } else {
-                    poly.edge_integral(far_edge, s, t, 1.0)
+                    poly.edge_integral(far_edge, s, t, 1.0, cache)
                 };
                 let inner = match near_edge {
-                    Some(e) if near > r_in => poly.edge_integral(e, s, t, -1.0),
+                    Some(e) if near > r_in => poly.edge_integral(e, s, t, -1.0, cache),
                     _ => g_in * (t - s),
                 };
                 total += outer - inner;
@@ -382,8 +409,9 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
             poly.circle_crossings(e, r_out, phi_lo, phi_hi, &mut cuts);
         }
         cuts.sort_by(|x, y| x.total_cmp(y));
+        let mut cache = EdgeCache::new();
         if r.faces == 1 {
-            let omega = sector_integral(poly, &cuts, r_in, r_out, phi_lo, phi_hi);
+            let omega = sector_integral(poly, &cuts, r_in, r_out, phi_lo, phi_hi, &mut cache);
             if omega > 0.0 {
                 visit(r.first_face as usize, omega as f32);
             }
@@ -406,7 +434,7 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
                 cuts.partition_point(|&c| c <= s0),
                 cuts.partition_point(|&c| c < s1),
             );
-            let omega = sector_integral(poly, &cuts[i0..i1], r_in, r_out, s0, s1);
+            let omega = sector_integral(poly, &cuts[i0..i1], r_in, r_out, s0, s1, &mut cache);
             if omega > 0.0 {
                 visit(
                     (r.first_face as i64 + j.rem_euclid(r.faces as i64)) as usize,

@@ -1,0 +1,225 @@
+//! `IglooVisibilityOptions`: how a visibility query is computed, versioned by its `size`.
+
+use crate::boundary::{guard, Failure};
+use igloo_core::{CoverageRule, Model, Options};
+use std::mem::size_of;
+
+/// Flag: the shading point lies on a strand. Its igloo is two hemispheres, around `+normal`
+/// and then `-normal` (pass the strand tangent, or any axis), so a query returns
+/// `2 * face_count` values. Without it the point is a surface point: one hemisphere around the
+/// normal, and occluders below the surface are ignored.
+pub const IGLOO_STRAND_POINT: u32 = 1;
+/// Flag: the paper's visibility model, `dV = s / d` with `s = paper_strength * opacity * width *
+/// length` and `d` the distance to the segment, subtracted per face and clamped at 0. Without
+/// it: the calibrated model, transmittance through thin cylinders, which agrees with a ray
+/// tracer.
+pub const IGLOO_MODEL_PAPER: u32 = 2;
+/// Flag: share each segment's shadow evenly among the faces it crosses (the paper's §3
+/// simplification). Without it each face gets the solid angle that falls inside it.
+pub const IGLOO_COVERAGE_EVEN: u32 = 4;
+/// Flag: keep each point's local frame in its canonical orientation about the normal. Without
+/// it the frame is turned by an angle hashed from the point's position and `seed` (the paper's
+/// anti-aliasing), so face edges do not line up from pixel to pixel.
+pub const IGLOO_FIXED_FRAME: u32 = 8;
+/// Flag: count strand coverage that lies behind an opaque triangle in the same face. Without it
+/// (the default) strands hidden behind a triangle do not darken that face twice.
+pub const IGLOO_COUNT_HIDDEN_STRANDS: u32 = 16;
+
+const KNOWN_FLAGS: u32 = IGLOO_STRAND_POINT
+    | IGLOO_MODEL_PAPER
+    | IGLOO_COVERAGE_EVEN
+    | IGLOO_FIXED_FRAME
+    | IGLOO_COUNT_HIDDEN_STRANDS;
+
+/// Options of a visibility query. Fill one with `igloo_visibility_options_default`, then change
+/// the fields you need; passing NULL instead means the defaults.
+///
+/// `size` must be `sizeof(IglooVisibilityOptions)` as your header declares it: later versions
+/// add fields only at the end, and a library reading an older, smaller struct uses defaults for
+/// the fields the caller does not have. A `size` this library does not know (too small, or from
+/// a newer header than the library) is `IGLOO_ERROR_INVALID_ARGUMENT`.
+///
+/// Every float is checked, whether or not its feature is on: NaN anywhere is
+/// `IGLOO_ERROR_INVALID_ARGUMENT`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IglooVisibilityOptions {
+    /// `sizeof(IglooVisibilityOptions)`.
+    pub size: u32,
+    /// Bitwise OR of `IGLOO_STRAND_POINT`, `IGLOO_MODEL_PAPER`, `IGLOO_COVERAGE_EVEN`,
+    /// `IGLOO_FIXED_FRAME`, `IGLOO_COUNT_HIDDEN_STRANDS`; unknown bits are invalid. Default 0.
+    pub flags: u32,
+    /// The paper model's strength `s` per unit opacity, width and length (used with
+    /// `IGLOO_MODEL_PAPER`); finite and >= 0. Default 1.
+    pub paper_strength: f32,
+    /// §3 strand subsampling: keep this fraction of strands (chosen by hashing the strand id),
+    /// each weighted by its inverse. In (0, 1]; default 1 (all strands). With
+    /// `igloo_visibility` each segment counts as its own strand.
+    pub strand_fraction: f32,
+    /// §3 distance-based selection radius `r`, world units: a segment at distance `d` is kept
+    /// with probability `min(1, r / d)` (hashed by segment) and weighted by its inverse. 0 = off
+    /// (the default); otherwise finite and > 0.
+    pub distance_selection: f32,
+    /// Occluders farther than this from the point are ignored (an ambient-occlusion radius),
+    /// world units; > 0. Segments are clipped to the sphere; triangles count whole if any part
+    /// is within it. Default `INFINITY` (no limit), the one infinity accepted anywhere.
+    pub max_distance: f32,
+    /// Far-field aggregation in a prepared scene (`igloo_scene_visibility`; ignored by
+    /// `igloo_visibility`): a cluster of segments whose bounding sphere is smaller in angle than
+    /// this fraction of a face's angular size is projected as one density. Faster, approximate;
+    /// 1 to 2 is a good range. 0 = off (the default; the result then equals the brute force);
+    /// otherwise finite and > 0.
+    pub far_field: f32,
+    /// Seed of the frame rotation and of the hashed §3 selections. Results are deterministic
+    /// in (point, seed, inputs), whatever thread computes them. Default 0.
+    pub seed: u32,
+}
+
+/// The `size` values this library accepts, oldest first. A new field appends a new entry.
+const KNOWN_SIZES: [usize; 1] = [size_of::<IglooVisibilityOptions>()];
+
+impl Default for IglooVisibilityOptions {
+    fn default() -> Self {
+        IglooVisibilityOptions {
+            size: size_of::<IglooVisibilityOptions>() as u32,
+            flags: 0,
+            paper_strength: 1.0,
+            strand_fraction: 1.0,
+            distance_selection: 0.0,
+            max_distance: f32::INFINITY,
+            far_field: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+/// Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
+/// (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
+/// `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
+/// `far_field = 0` (off), `seed = 0`. NULL is a no-op. Thread-safe.
+///
+/// # Safety
+/// `out` must be NULL or point to writable storage for one `IglooVisibilityOptions`.
+#[no_mangle]
+pub unsafe extern "C" fn igloo_visibility_options_default(out: *mut IglooVisibilityOptions) {
+    guard((), || {
+        if !out.is_null() && out.is_aligned() {
+            // SAFETY: non-NULL and aligned; the caller promises it is writable.
+            unsafe { out.write(IglooVisibilityOptions::default()) };
+        }
+    })
+}
+
+/// A query's options in the core's terms, and whether the point is a strand point.
+pub(crate) struct Query {
+    pub(crate) options: Options,
+    pub(crate) strand_point: bool,
+}
+
+/// Reads the caller's options (NULL = defaults), honouring `size`, and checks every field.
+///
+/// # Safety
+/// `ptr` must be NULL or point to at least `ptr->size` readable bytes whose first field is the
+/// `size`.
+pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, Failure> {
+    let mut o = IglooVisibilityOptions::default();
+    if !ptr.is_null() {
+        if !ptr.is_aligned() {
+            return Err(Failure::invalid("options is not aligned"));
+        }
+        // SAFETY: every version of the struct begins with its `u32` size.
+        let size = unsafe { ptr.cast::<u32>().read() } as usize;
+        if !KNOWN_SIZES.contains(&size) {
+            return Err(Failure::invalid(format!(
+                "options->size is {size}; this library knows sizes {KNOWN_SIZES:?} \
+                 (set it to sizeof(IglooVisibilityOptions); a larger size means a header newer \
+                 than the library)"
+            )));
+        }
+        // Fields the caller's (older) struct lacks keep their defaults. Every field is a u32 or
+        // an f32, so any bytes are a valid value.
+        // SAFETY: the caller's struct holds `size <= size_of::<IglooVisibilityOptions>()`
+        // readable bytes, and `o` is a distinct local.
+        unsafe {
+            std::ptr::copy_nonoverlapping(
+                ptr.cast::<u8>(),
+                (&mut o as *mut IglooVisibilityOptions).cast::<u8>(),
+                size,
+            )
+        };
+    }
+    if o.flags & !KNOWN_FLAGS != 0 {
+        return Err(Failure::invalid(format!(
+            "options->flags has unknown bits 0x{:x}",
+            o.flags & !KNOWN_FLAGS
+        )));
+    }
+    if !(o.paper_strength >= 0.0 && o.paper_strength.is_finite()) {
+        return Err(Failure::invalid(format!(
+            "options->paper_strength must be finite and >= 0, got {}",
+            o.paper_strength
+        )));
+    }
+    let off_or = |x: f32| (x != 0.0).then_some(x);
+    let options = Options {
+        model: if o.flags & IGLOO_MODEL_PAPER != 0 {
+            Model::Paper {
+                strength: o.paper_strength,
+            }
+        } else {
+            Model::Calibrated
+        },
+        coverage: if o.flags & IGLOO_COVERAGE_EVEN != 0 {
+            CoverageRule::Even
+        } else {
+            CoverageRule::Exact
+        },
+        strand_fraction: o.strand_fraction,
+        distance_selection: off_or(o.distance_selection),
+        max_distance: o.max_distance,
+        far_field: off_or(o.far_field),
+        seed: o.seed,
+        rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
+        occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
+        // Options the C ABI does not expose yet keep the core's defaults.
+        ..Options::default()
+    };
+    options.validate()?;
+    Ok(Query {
+        options,
+        strand_point: o.flags & IGLOO_STRAND_POINT != 0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_core_defaults() {
+        // SAFETY: NULL means the defaults; a local struct is readable.
+        let from_null = unsafe { read(std::ptr::null()) }.unwrap();
+        let d = IglooVisibilityOptions::default();
+        let from_default = unsafe { read(&d) }.unwrap();
+        assert_eq!(from_null.options, Options::default());
+        assert_eq!(from_default.options, Options::default());
+        assert!(!from_null.strand_point);
+    }
+
+    #[test]
+    fn sizes_and_flags_are_checked() {
+        for size in [0u32, 4, 31, 33, 1 << 20] {
+            let o = IglooVisibilityOptions {
+                size,
+                ..Default::default()
+            };
+            // SAFETY: `read` rejects the size before reading past the first field.
+            assert!(unsafe { read(&o) }.is_err(), "size {size}");
+        }
+        let o = IglooVisibilityOptions {
+            flags: 1 << 5,
+            ..Default::default()
+        };
+        assert!(unsafe { read(&o) }.is_err());
+    }
+}

@@ -412,8 +412,7 @@ impl<'a> Query<'a> {
         self.frame.to_local(p - self.point.position)
     }
 
-    /// Whether the point is a surface point and `local` (a world offset's local image) is below
-    /// its horizon.
+    /// Whether the point is a surface point (one hemisphere; what lies below is dropped).
     pub(crate) fn is_surface(&self) -> bool {
         self.point.kind == PointKind::Surface
     }

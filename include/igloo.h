@@ -216,6 +216,15 @@ typedef struct IglooVisibilityOptions {
    * in (point, seed, inputs), whatever thread computes them. Default 0.
    */
   uint32_t seed;
+  /**
+   * Density far field in a prepared scene (`igloo_scene_visibility`; ignored by
+   * `igloo_visibility`), world units: segments farther than this from the point are not
+   * projected one by one; each face is instead traced as a cone through the scene's density
+   * grid (`igloo_scene_add_density`) from this distance on. Much faster in dense hair,
+   * approximate; a few strand spacings is a good value. Takes precedence over `far_field`.
+   * 0 = off (the default); otherwise finite and > 0, and the scene must have a grid.
+   */
+  float density_beyond;
 } IglooVisibilityOptions;
 
 /**
@@ -393,7 +402,7 @@ void igloo_layout_free(struct IglooLayout *layout);
  * Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
  * (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
  * `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
- * `far_field = 0` (off), `seed = 0`. NULL is a no-op. Thread-safe.
+ * `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off). NULL is a no-op. Thread-safe.
  *
  * # Safety
  * `out` must be NULL or point to writable storage for one `IglooVisibilityOptions`.
@@ -462,6 +471,23 @@ enum IglooStatus igloo_scene_visibility(const struct IglooScene *scene,
                                         float *out_visibility,
                                         struct IglooVec3 *out_directions,
                                         size_t out_len);
+
+/**
+ * Adds to `scene` a density grid of its strands, for the far field of
+ * `IglooVisibilityOptions::density_beyond`: `resolution` voxels along the longest side of the
+ * strands' bounds (2 to 512; 128 takes about 18 MB for 10,000 strands of 32 segments), with a
+ * coarser copy at every halving. Replaces any grid the scene had.
+ *
+ * Not thread-safe: call it before the scene is shared, as it changes the scene.
+ *
+ * Returns `IGLOO_OK`, `IGLOO_ERROR_NULL_POINTER` (`scene`), or `IGLOO_ERROR_INVALID_ARGUMENT`
+ * (`resolution` out of range).
+ *
+ * # Safety
+ * `scene` must be NULL or a live scene that no other thread is using.
+ */
+enum IglooStatus igloo_scene_add_density(struct IglooScene *scene,
+                                         uint32_t resolution);
 
 /**
  * Number of strand segments in `scene` (0 for NULL). Thread-safe.

@@ -128,8 +128,13 @@ impl Scene {
     /// `resolution` voxels (at most [`crate::density::MAX_RESOLUTION`]) along the longest side
     /// of the strands' bounds.
     pub fn with_density(mut self, resolution: u32) -> Scene {
-        self.density = Some(DensityGrid::new(&self.segments, resolution));
+        self.build_density(resolution);
         self
+    }
+
+    /// [`Scene::with_density`] in place (replacing any grid the scene had).
+    pub fn build_density(&mut self, resolution: u32) {
+        self.density = Some(DensityGrid::new(&self.segments, resolution));
     }
 
     /// The density grid, if the scene has one.

@@ -73,10 +73,21 @@ pub struct IglooVisibilityOptions {
     /// Seed of the frame rotation and of the hashed §3 selections. Results are deterministic
     /// in (point, seed, inputs), whatever thread computes them. Default 0.
     pub seed: u32,
+    /// Density far field in a prepared scene (`igloo_scene_visibility`; ignored by
+    /// `igloo_visibility`), world units: segments farther than this from the point are not
+    /// projected one by one; each face is instead traced as a cone through the scene's density
+    /// grid (`igloo_scene_add_density`) from this distance on. Much faster in dense hair,
+    /// approximate; a few strand spacings is a good value. Takes precedence over `far_field`.
+    /// 0 = off (the default); otherwise finite and > 0, and the scene must have a grid.
+    pub density_beyond: f32,
 }
 
 /// The `size` values this library accepts, oldest first. A new field appends a new entry.
-const KNOWN_SIZES: [usize; 1] = [size_of::<IglooVisibilityOptions>()];
+const KNOWN_SIZES: [usize; 2] = [
+    // Before `density_beyond`.
+    std::mem::offset_of!(IglooVisibilityOptions, density_beyond),
+    size_of::<IglooVisibilityOptions>(),
+];
 
 impl Default for IglooVisibilityOptions {
     fn default() -> Self {
@@ -89,6 +100,7 @@ impl Default for IglooVisibilityOptions {
             max_distance: f32::INFINITY,
             far_field: 0.0,
             seed: 0,
+            density_beyond: 0.0,
         }
     }
 }
@@ -96,7 +108,7 @@ impl Default for IglooVisibilityOptions {
 /// Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
 /// (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
 /// `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
-/// `far_field = 0` (off), `seed = 0`. NULL is a no-op. Thread-safe.
+/// `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off). NULL is a no-op. Thread-safe.
 ///
 /// # Safety
 /// `out` must be NULL or point to writable storage for one `IglooVisibilityOptions`.
@@ -178,6 +190,7 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
         distance_selection: off_or(o.distance_selection),
         max_distance: o.max_distance,
         far_field: off_or(o.far_field),
+        density_beyond: off_or(o.density_beyond),
         seed: o.seed,
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
@@ -208,7 +221,7 @@ mod tests {
 
     #[test]
     fn sizes_and_flags_are_checked() {
-        for size in [0u32, 4, 31, 33, 1 << 20] {
+        for size in [0u32, 4, 31, 33, 40, 1 << 20] {
             let o = IglooVisibilityOptions {
                 size,
                 ..Default::default()
@@ -221,5 +234,17 @@ mod tests {
             ..Default::default()
         };
         assert!(unsafe { read(&o) }.is_err());
+    }
+
+    #[test]
+    fn an_older_smaller_struct_gets_defaults_for_the_new_fields() {
+        let o = IglooVisibilityOptions {
+            size: std::mem::offset_of!(IglooVisibilityOptions, density_beyond) as u32,
+            density_beyond: f32::NAN, // beyond the caller's size: never read
+            ..Default::default()
+        };
+        // SAFETY: `o` is readable in full.
+        let q = unsafe { read(&o) }.unwrap();
+        assert_eq!(q.options.density_beyond, None);
     }
 }

@@ -306,6 +306,43 @@ pub unsafe extern "C" fn igloo_scene_visibility(
     })
 }
 
+/// Adds to `scene` a density grid of its strands, for the far field of
+/// `IglooVisibilityOptions::density_beyond`: `resolution` voxels along the longest side of the
+/// strands' bounds (2 to 512; 128 takes about 18 MB for 10,000 strands of 32 segments), with a
+/// coarser copy at every halving. Replaces any grid the scene had.
+///
+/// Not thread-safe: call it before the scene is shared, as it changes the scene.
+///
+/// Returns `IGLOO_OK`, `IGLOO_ERROR_NULL_POINTER` (`scene`), or `IGLOO_ERROR_INVALID_ARGUMENT`
+/// (`resolution` out of range).
+///
+/// # Safety
+/// `scene` must be NULL or a live scene that no other thread is using.
+#[no_mangle]
+pub unsafe extern "C" fn igloo_scene_add_density(
+    scene: *mut IglooScene,
+    resolution: u32,
+) -> IglooStatus {
+    boundary(|| {
+        if scene.is_null() {
+            return Err(Failure::null("scene is NULL"));
+        }
+        if !(2..=igloo_core::density::MAX_RESOLUTION).contains(&resolution) {
+            return Err(Failure::invalid(format!(
+                "resolution must be in 2..={}, got {resolution}",
+                igloo_core::density::MAX_RESOLUTION
+            )));
+        }
+        if !scene.is_aligned() {
+            return Err(Failure::invalid("scene is not aligned"));
+        }
+        // SAFETY: non-NULL and aligned; the caller promises a live scene used by no other thread.
+        let scene = unsafe { &mut *scene };
+        scene.inner.build_density(resolution);
+        Ok(())
+    })
+}
+
 /// Number of strand segments in `scene` (0 for NULL). Thread-safe.
 ///
 /// # Safety

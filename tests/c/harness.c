@@ -14,6 +14,7 @@
 #include <math.h>
 #include <pthread.h>
 #include <stdint.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -264,6 +265,7 @@ static void test_options_default(void) {
     CHECK(isinf(o.max_distance) && o.max_distance > 0.0f);
     CHECK(o.far_field == 0.0f);
     CHECK(o.seed == 0);
+    CHECK(o.density_beyond == 0.0f);
     igloo_visibility_options_default(NULL); /* a no-op */
     passed++;
 }
@@ -277,11 +279,12 @@ static IglooVisibilityOptions options_with(int field, float value) {
     case 1: o.strand_fraction = value; break;
     case 2: o.distance_selection = value; break;
     case 3: o.max_distance = value; break;
-    default: o.far_field = value; break;
+    case 4: o.far_field = value; break;
+    default: o.density_beyond = value; break;
     }
     return o;
 }
-#define OPTION_FLOATS 5
+#define OPTION_FLOATS 6
 
 /* ---- igloo_visibility ------------------------------------------------------------------- */
 
@@ -563,10 +566,10 @@ static void test_visibility_errors(void) {
                   IGLOO_ERROR_INVALID_ARGUMENT);
     }
     {
-        const float fields[6][2] = {
-            {0, -1.0f}, {1, 0.0f}, {1, 1.5f}, {2, -1.0f}, {3, 0.0f}, {4, -2.0f},
+        const float fields[7][2] = {
+            {0, -1.0f}, {1, 0.0f}, {1, 1.5f}, {2, -1.0f}, {3, 0.0f}, {4, -2.0f}, {5, -0.5f},
         };
-        for (i = 0; i < 6; i++) {
+        for (i = 0; i < 7; i++) {
             o = options_with((int)fields[i][0], fields[i][1]);
             VIS_FAILS(igloo_visibility(layout64, origin, up, &seg, 1, &o, out_vis, out_dir, F),
                       IGLOO_ERROR_INVALID_ARGUMENT);
@@ -575,7 +578,7 @@ static void test_visibility_errors(void) {
 
     /* The options struct's size and flags. */
     {
-        const uint32_t sizes[5] = {0, 4, sizeof(IglooVisibilityOptions) - 4,
+        const uint32_t sizes[5] = {0, 4, sizeof(IglooVisibilityOptions) - 2,
                                    sizeof(IglooVisibilityOptions) + 4, UINT32_MAX};
         for (i = 0; i < 5; i++) {
             igloo_visibility_options_default(&o);
@@ -583,6 +586,15 @@ static void test_visibility_errors(void) {
             VIS_FAILS(igloo_visibility(layout64, origin, up, &seg, 1, &o, out_vis, out_dir, F),
                       IGLOO_ERROR_INVALID_ARGUMENT);
         }
+        /* An older caller's struct, which ends before `density_beyond`, is accepted, and the
+         * bytes past its size are not read. */
+        igloo_visibility_options_default(&o);
+        o.size = (uint32_t)offsetof(IglooVisibilityOptions, density_beyond);
+        o.density_beyond = NAN;
+        fill_outputs();
+        EXPECT(igloo_visibility(layout64, origin, up, &seg, 1, &o, out_vis, out_dir, F),
+               IGLOO_OK);
+        CHECK(visibility_written(F));
         igloo_visibility_options_default(&o);
         o.flags = 1u << 20;
         VIS_FAILS(igloo_visibility(layout64, origin, up, &seg, 1, &o, out_vis, out_dir, F),
@@ -1107,6 +1119,51 @@ static void test_threads(void) {
     }
 }
 
+/* ---- the density far field ------------------------------------------------------------- */
+
+static void test_scene_density(void) {
+    const IglooVec3 origin = vec3(0, 0, 0), up = vec3(0, 0, 1);
+    IglooVisibilityOptions o;
+    IglooScene *s = NULL;
+    IglooStrands st = tuft_strands();
+    float exact[F], dense[F];
+    double blocked_exact = 0.0, blocked_dense = 0.0;
+    size_t i;
+
+    EXPECT(igloo_scene_add_density(NULL, 64), IGLOO_ERROR_NULL_POINTER);
+    EXPECT(igloo_scene_new(&st, NULL, 0, &s), IGLOO_OK);
+    /* Without a grid, asking for the density far field is an error; outputs stay untouched. */
+    igloo_visibility_options_default(&o);
+    o.density_beyond = 0.05f;
+    fill_outputs();
+    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, out_vis,
+                                  out_dir, F),
+           IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(outputs_untouched());
+    EXPECT(igloo_scene_add_density(s, 0), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_scene_add_density(s, 1), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_scene_add_density(s, 513), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_scene_add_density(s, UINT32_MAX), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_scene_add_density(s, 64), IGLOO_OK);
+    EXPECT(igloo_scene_add_density(s, 32), IGLOO_OK); /* replaces the first grid */
+    /* With it: in [0, 1], and it darkens about as much as projecting every segment does. */
+    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, NULL, exact, NULL,
+                                  F),
+           IGLOO_OK);
+    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, dense, NULL, F),
+           IGLOO_OK);
+    for (i = 0; i < F; i++) {
+        CHECK(dense[i] >= 0.0f && dense[i] <= 1.0f);
+        blocked_exact += 1.0 - exact[i];
+        blocked_dense += 1.0 - dense[i];
+    }
+    CHECK(blocked_exact > 0.0);
+    CHECK(blocked_dense > 0.5 * blocked_exact && blocked_dense < 2.0 * blocked_exact);
+    /* A density far field radius is ignored by the brute-force call. */
+    EXPECT(igloo_visibility(layout64, origin, up, NULL, 0, &o, out_vis, NULL, F), IGLOO_OK);
+    igloo_scene_free(s);
+}
+
 int main(void) {
     test_version_and_error();
     make_tuft();
@@ -1116,6 +1173,7 @@ int main(void) {
     test_visibility_errors();
     test_scene_equals_brute_force();
     test_scene();
+    test_scene_density();
     test_threads();
     igloo_scene_free(tuft_scene);
     igloo_layout_free(layout64);

@@ -194,8 +194,6 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
         seed: o.seed,
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
-        // Options the C ABI does not expose yet keep the core's defaults.
-        ..Options::default()
     };
     options.validate()?;
     Ok(Query {

@@ -346,7 +346,7 @@ enum Splat {
 /// Density far field: each step along a face's cone is this many times the cone's width.
 const CONE_STEP: f32 = 1.5;
 /// Most parallel sub-lines a wide (near) segment is spread over.
-const MAX_SUBLINES: usize = 8;
+const MAX_SUBLINES: usize = 16;
 
 /// One visibility query in progress: feed it triangles first, then segments and clusters.
 pub(crate) struct Query<'a> {
@@ -541,7 +541,7 @@ impl<'a> Query<'a> {
             std::f32::consts::PI
         };
         let sublines = if opts.coverage == CoverageRule::Exact && opts.model == Model::Calibrated {
-            ((width / (0.5 * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
+            ((width / (0.25 * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
         } else {
             1
         };

@@ -60,10 +60,12 @@ const LEAF_SIZE: usize = 4;
 
 /// Build a BVH over primitives with the given boxes. Returns the nodes (root first) and the
 /// primitive order (`order[i]` = original index of the i-th primitive in leaf order).
-/// Splits at the median of the longest axis of the centroids: hair segments are small and
-/// evenly sized, where a median split is as good as SAH and builds in linear-log time.
+/// Splits the longest axis of the centroids' bounds at its middle (the object median when
+/// that leaves a side empty): hair segments are small and evenly sized, where such a split is
+/// as good as SAH, and a two-pointer partition builds in linear-log time with no sort.
 pub fn build(boxes: &[(Vec3, Vec3)]) -> (Vec<Node>, Vec<u32>) {
     let mut order: Vec<u32> = (0..boxes.len() as u32).collect();
+    let centroids: Vec<Vec3> = boxes.iter().map(|(a, b)| (*a + *b) * 0.5).collect();
     let mut nodes = Vec::with_capacity(2 * boxes.len() / LEAF_SIZE + 1);
     nodes.push(Node {
         min: Vec3::ZERO,
@@ -83,7 +85,7 @@ pub fn build(boxes: &[(Vec3, Vec3)]) -> (Vec<Node>, Vec<u32>) {
             let (a, b) = boxes[i as usize];
             lo = lo.min(a);
             hi = hi.max(b);
-            let c = (a + b) * 0.5;
+            let c = centroids[i as usize];
             clo = clo.min(c);
             chi = chi.max(c);
         }
@@ -103,12 +105,24 @@ pub fn build(boxes: &[(Vec3, Vec3)]) -> (Vec<Node>, Vec<u32>) {
         } else {
             2
         };
-        let mid = start + n / 2;
-        let key = |i: &u32| {
-            let (a, b) = boxes[*i as usize];
-            (a[axis] + b[axis]) * 0.5
-        };
-        order[start..end].select_nth_unstable_by(mid - start, |x, y| key(x).total_cmp(&key(y)));
+        let key = |i: u32| centroids[i as usize][axis];
+        let split = 0.5 * (clo[axis] + chi[axis]);
+        // Two-pointer partition: keys below the split to the front.
+        let (mut i, mut j) = (start, end);
+        while i < j {
+            if key(order[i]) < split {
+                i += 1;
+            } else {
+                j -= 1;
+                order.swap(i, j);
+            }
+        }
+        let mut mid = i;
+        if mid == start || mid == end {
+            mid = start + n / 2;
+            order[start..end]
+                .select_nth_unstable_by(mid - start, |x, y| key(*x).total_cmp(&key(*y)));
+        }
         let left = nodes.len();
         nodes[ni].first = left as u32;
         nodes[ni].count = 0;

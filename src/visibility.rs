@@ -289,17 +289,15 @@ struct Projected {
 }
 
 impl Projected {
-    /// Whether the point of depth `z` seen at tangent-plane point `m` lies behind this triangle.
+    /// The local depth `z` of this triangle seen at tangent-plane point `m`, if `m` falls on it.
     #[inline]
-    fn hides(&self, m: Vec2, z: f32) -> bool {
+    fn depth_at(&self, m: Vec2) -> Option<f32> {
         if !self.poly.contains(m) {
-            return false;
+            return None;
         }
         let denom = self.normal.dot(Vec3::new(m.x, m.y, 1.0));
-        denom != 0.0 && {
-            let zt = self.offset / denom;
-            zt > 0.0 && zt < z
-        }
+        let z = self.offset / denom;
+        (denom != 0.0 && z > 0.0).then_some(z)
     }
 }
 
@@ -478,15 +476,20 @@ impl<'a> Query<'a> {
     /// opaque triangle.
     #[inline]
     fn hidden(&self, face: usize, m: Vec2, z: f32) -> bool {
+        self.face_triangles(face)
+            .any(|t| t.depth_at(m).is_some_and(|zt| zt < z))
+    }
+
+    /// The projected triangles that cover part of `face`.
+    fn face_triangles(&self, face: usize) -> impl Iterator<Item = &Projected> + '_ {
         let mut l = self.ws.head[face];
-        while l != NONE {
-            let (tri, next) = self.ws.links[l as usize];
-            if self.ws.projected[tri as usize].hides(m, z) {
-                return true;
-            }
-            l = next;
-        }
-        false
+        std::iter::from_fn(move || {
+            (l != NONE).then(|| {
+                let (tri, next) = self.ws.links[l as usize];
+                l = next;
+                &self.ws.projected[tri as usize]
+            })
+        })
     }
 
     /// Add one strand segment. `strand` is its strand id, `id` a stable id of the segment
@@ -800,24 +803,11 @@ impl<'a> Query<'a> {
     /// Distance along the unit direction of tangent-plane point `m` to the nearest triangle
     /// listed in `face` that contains it (infinity if none).
     fn occluder_distance(&self, face: usize, m: Vec2) -> f32 {
-        let mut best = f32::INFINITY;
-        let mut l = self.ws.head[face];
         let len = Vec3::new(m.x, m.y, 1.0).length();
-        while l != NONE {
-            let (tri, next) = self.ws.links[l as usize];
-            let t = &self.ws.projected[tri as usize];
-            if t.poly.contains(m) {
-                let denom = t.normal.dot(Vec3::new(m.x, m.y, 1.0));
-                if denom != 0.0 {
-                    let z = t.offset / denom;
-                    if z > 0.0 {
-                        best = best.min(z * len);
-                    }
-                }
-            }
-            l = next;
-        }
-        best
+        self.face_triangles(face)
+            .filter_map(|t| t.depth_at(m))
+            .fold(f32::INFINITY, f32::min)
+            * len
     }
 
     /// Finish: write the per-face visibility into `out` (`F` values per hemisphere).

@@ -34,6 +34,7 @@ pub mod coverage;
 pub mod density;
 mod hash;
 pub mod igloo;
+pub mod io;
 mod math;
 pub mod projection;
 pub mod scene;

@@ -1,0 +1,1 @@
+//! Placeholder while the reference is written.

@@ -35,16 +35,20 @@ pub mod density;
 mod hash;
 pub mod igloo;
 pub mod io;
+pub mod lighting;
 mod math;
 pub mod projection;
 pub mod scene;
+pub mod shading;
 pub mod strands;
 pub mod visibility;
 
 pub use crate::igloo::{Construction, FaceGeometry, Layout, LayoutParams, Ring, MAX_FACES};
 pub use builtin::{BuiltinParams, BuiltinScene};
+pub use lighting::{AreaLight, DistantLight, Emitter, Environment, EnvironmentMap, Lighting};
 pub use projection::Frame;
 pub use scene::{ambient_occlusion, face_directions, Limits, Scene, WorldFace};
+pub use shading::{Fiber, KajiyaKay, Material};
 pub use strands::{HairBallParams, Strands};
 pub use visibility::{
     visibility_brute_force, CoverageRule, Model, Options, PointKind, Segment, ShadingPoint, Stats,

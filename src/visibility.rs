@@ -821,7 +821,7 @@ impl<'a> Query<'a> {
 }
 
 /// Clip a local triangle to just above the horizon, as a tangent-plane polygon.
-fn clip_polygon_above(tri: [Vec3; 3]) -> Option<Polygon> {
+pub(crate) fn clip_polygon_above(tri: [Vec3; 3]) -> Option<Polygon> {
     let eps =
         crate::projection::HORIZON_EPSILON * (tri[0].length() + tri[1].length() + tri[2].length());
     let mut out = [Vec3::ZERO; Polygon::MAX];

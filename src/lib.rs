@@ -47,7 +47,9 @@ pub use crate::igloo::{Construction, FaceGeometry, Layout, LayoutParams, Ring, M
 pub use builtin::{BuiltinParams, BuiltinScene};
 pub use lighting::{AreaLight, DistantLight, Emitter, Environment, EnvironmentMap, Lighting};
 pub use projection::Frame;
-pub use scene::{ambient_occlusion, face_directions, Limits, Scene, WorldFace};
+pub use scene::{
+    ambient_occlusion, face_directions, face_directions_into, Limits, Scene, WorldFace,
+};
 pub use shading::{Fiber, KajiyaKay, Material};
 pub use strands::{HairBallParams, Strands};
 pub use visibility::{

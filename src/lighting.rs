@@ -37,7 +37,8 @@ use std::f32::consts::{PI, TAU};
 /// toward `normal`; spheres emit outward everywhere.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Emitter {
-    /// A parallelogram `center ± half_u ± half_v` (a rectangle when they are orthogonal).
+    /// A parallelogram `center ± half_u ± half_v` (a rectangle when they are orthogonal);
+    /// `normal` is perpendicular to both.
     Rect {
         /// Centre.
         center: Vec3,
@@ -128,8 +129,8 @@ impl Lighting {
         }
     }
 
-    /// Check every light: finite values, unit-length normals and directions (within 1e-3),
-    /// positive sizes, non-negative radiance.
+    /// Check every light: finite values, unit-length normals and directions (within 1e-3), a
+    /// rectangle's normal perpendicular to its edges, positive sizes, non-negative radiance.
     pub fn validate(&self) -> Result<(), Error> {
         let color_ok = |c: Vec3| c.is_finite() && c.min_element() >= 0.0;
         let unit = |v: Vec3| v.is_finite() && (v.length() - 1.0).abs() < 1e-3;
@@ -146,7 +147,10 @@ impl Lighting {
                             && half_u.is_finite()
                             && half_v.is_finite()
                             && unit(normal)
-                            && half_u.cross(half_v).length() > 0.0
+                            && half_u
+                                .cross(half_v)
+                                .try_normalize()
+                                .is_some_and(|n| n.dot(normal).abs() > 0.999)
                     }
                     Emitter::Disk {
                         center,
@@ -218,6 +222,13 @@ impl Lighting {
         let frame = Frame::new(point.position, point.axis, opts.seed, opts.rotate_frame);
         let faces = layout.faces();
         self.environment_into(layout, &frame, hemispheres, out);
+        // An area light hides the environment behind it: each face's covered fraction trades
+        // the face's mean environment radiance for the light's.
+        let environment: Vec<Vec3> = if self.area.is_empty() {
+            Vec::new()
+        } else {
+            out.to_vec()
+        };
         for light in &self.area {
             emitter_triangles(&light.emitter, point.position, &mut |tri| {
                 let local = tri.map(|v| frame.to_local(v - point.position));
@@ -225,7 +236,9 @@ impl Lighting {
                     let t = if h == 0 { local } else { local.map(flip) };
                     if let Some(poly) = clip_polygon_above(t) {
                         polygon_coverage(layout, &poly, &mut |face, omega| {
-                            out[h * f + face] += light.radiance * (omega / faces[face].solid_angle);
+                            let i = h * f + face;
+                            out[i] += (light.radiance - environment[i])
+                                * (omega / faces[face].solid_angle);
                         });
                     }
                 }
@@ -237,6 +250,31 @@ impl Lighting {
             }
         }
         Ok(())
+    }
+
+    /// The radiance a ray from `origin` toward unit `dir` meets first among the area lights
+    /// (from their emitting side), else the environment's, unfiltered: what a ray tracer sees
+    /// (distant lights, being deltas, are not seen by rays). Occluders are the caller's.
+    pub fn radiance(&self, origin: Vec3, dir: Vec3) -> Vec3 {
+        let mut best = (f32::INFINITY, None);
+        for light in &self.area {
+            if let Some(t) = hit_emitter(&light.emitter, origin, dir) {
+                if t < best.0 {
+                    best = (t, Some(light.radiance));
+                }
+            }
+        }
+        if let (_, Some(l)) = best {
+            return l;
+        }
+        match &self.environment {
+            Environment::Black => Vec3::ZERO,
+            Environment::Constant(c) => *c,
+            Environment::Sky { top, bottom, up } => {
+                (*top + *bottom) * 0.5 + (*top - *bottom) * (0.5 * dir.dot(*up))
+            }
+            Environment::Map(map) => map.radiance(dir),
+        }
     }
 
     fn environment_into(
@@ -355,6 +393,55 @@ fn emitter_triangles(e: &Emitter, point: Vec3, visit: &mut impl FnMut([Vec3; 3])
     }
 }
 
+/// Distance along the ray to the emitter's emitting side, if it is hit there. A disk is the
+/// true disk here (igloo uses a 12-gon of equal area).
+fn hit_emitter(e: &Emitter, o: Vec3, d: Vec3) -> Option<f32> {
+    let plane = |center: Vec3, normal: Vec3| {
+        let denom = d.dot(normal);
+        // Seen from the emitting side: the ray travels against the normal.
+        if !(denom < 0.0) {
+            return None;
+        }
+        let t = (center - o).dot(normal) / denom;
+        (t > 0.0).then_some(t)
+    };
+    match *e {
+        Emitter::Rect {
+            center,
+            half_u,
+            half_v,
+            normal,
+        } => {
+            let t = plane(center, normal)?;
+            let q = o + d * t - center;
+            // For a parallelogram, coordinates along non-orthogonal edges need the dual basis.
+            let n = half_u.cross(half_v);
+            let a = q.cross(half_v).dot(n) / n.length_squared();
+            let b = half_u.cross(q).dot(n) / n.length_squared();
+            (a.abs() <= 1.0 && b.abs() <= 1.0).then_some(t)
+        }
+        Emitter::Disk {
+            center,
+            normal,
+            radius,
+        } => {
+            let t = plane(center, normal)?;
+            ((o + d * t - center).length_squared() <= radius * radius).then_some(t)
+        }
+        Emitter::Sphere { center, radius } => {
+            let oc = o - center;
+            let b = oc.dot(d);
+            let c = oc.length_squared() - radius * radius;
+            let disc = b * b - c;
+            if c <= 0.0 || disc < 0.0 {
+                return None;
+            }
+            let t = -b - disc.sqrt();
+            (t > 0.0).then_some(t)
+        }
+    }
+}
+
 /// A lat-long environment map prepared for one igloo resolution: hot texels as directional
 /// deltas, the rest convolved with a cone of one face's solid angle.
 #[derive(Clone, Debug)]
@@ -371,6 +458,8 @@ pub struct EnvironmentMap {
     to_map: Mat3,
     /// Total power `∫ L dω` over the sphere, for tests and statistics.
     power: Vec3,
+    /// The map at the working resolution before the split, for [`EnvironmentMap::radiance`].
+    raw: LatLong,
 }
 
 /// How many hot directions a map keeps at most.
@@ -432,6 +521,7 @@ impl EnvironmentMap {
             base = base.halved();
         }
         let power = base.power();
+        let raw = base.clone();
         let mean_lum = luminance(power) / (4.0 * PI);
         // Hot texels become deltas, merged per coarse cell of about 0.6 of the cone's radius.
         // Only the brightest MAX_HOT cells are split off; the others stay in the smooth part.
@@ -483,6 +573,7 @@ impl EnvironmentMap {
             to_world,
             to_map: to_world.transpose(),
             power,
+            raw,
         })
     }
 
@@ -503,6 +594,15 @@ impl EnvironmentMap {
         let top = t(xi(0), y0) * (1.0 - fx) + t(xi(1), y0) * fx;
         let bottom = t(xi(0), y1) * (1.0 - fx) + t(xi(1), y1) * fx;
         top * (1.0 - fy) + bottom * fy
+    }
+
+    /// The unfiltered radiance from world direction `d` (nearest texel at the working
+    /// resolution): what a ray tracer sees.
+    pub fn radiance(&self, d: Vec3) -> Vec3 {
+        let (u, v) = lat_long_uv(self.to_map * d);
+        let x = ((u * self.raw.width as f32) as usize).min(self.raw.width - 1);
+        let y = ((v * self.raw.height as f32) as usize).min(self.raw.height - 1);
+        self.raw.texels[y * self.raw.width + x]
     }
 
     /// The map's total power `∫ L dω` over the sphere.
@@ -851,6 +951,57 @@ mod tests {
             .unwrap();
         let brightest = out.iter().map(|c| c.x).fold(0.0, f32::max);
         assert!(brightest > 20.0, "{brightest}");
+    }
+
+    /// Integrating `radiance` over the sphere by brute force gives each light's power as
+    /// `incident` does (area lights and the environment).
+    #[test]
+    fn ray_radiance_agrees_with_face_integrals() {
+        let layout = Layout::new(LayoutParams::new(256)).unwrap();
+        let lighting = Lighting {
+            area: vec![
+                AreaLight {
+                    emitter: Emitter::Rect {
+                        center: Vec3::new(0.3, 1.5, 0.2),
+                        half_u: Vec3::new(0.4, 0.0, 0.1),
+                        half_v: Vec3::new(0.0, 0.2, 0.5),
+                        normal: Vec3::new(0.4, 0.0, 0.1)
+                            .cross(Vec3::new(0.0, 0.2, 0.5))
+                            .normalize(),
+                    },
+                    radiance: Vec3::new(3.0, 2.0, 1.0),
+                },
+                AreaLight {
+                    emitter: Emitter::Sphere {
+                        center: Vec3::new(-2.0, 0.5, 0.0),
+                        radius: 0.5,
+                    },
+                    radiance: Vec3::new(1.0, 4.0, 1.0),
+                },
+            ],
+            environment: Environment::Sky {
+                top: Vec3::ONE,
+                bottom: Vec3::splat(0.2),
+                up: Vec3::Y,
+            },
+            ..Default::default()
+        };
+        let p = ShadingPoint::strand(Vec3::ZERO, Vec3::Z, None);
+        let by_faces = total_power(&layout, p, &lighting);
+        let (nu, nv) = (1000, 500);
+        let mut mc = Vec3::ZERO;
+        for j in 0..nv {
+            for i in 0..nu {
+                let (u, v) = ((i as f32 + 0.5) / nu as f32, (j as f32 + 0.5) / nv as f32);
+                let d = lat_long_direction(u, v);
+                let omega = (TAU / nu as f32) * (PI / nv as f32) * (0.5 * PI - PI * v).cos();
+                mc += lighting.radiance(Vec3::ZERO, d) * omega;
+            }
+        }
+        assert!(
+            ((by_faces - mc) / mc).abs().max_element() < 0.01,
+            "{by_faces} vs {mc}"
+        );
     }
 
     #[test]

@@ -293,17 +293,28 @@ pub struct WorldFace {
 /// then hemisphere 1 for a strand point). `opts` must be those of the visibility query (its
 /// seed and frame rotation fix the frame).
 pub fn face_directions(layout: &Layout, point: ShadingPoint, opts: &Options) -> Vec<WorldFace> {
+    let mut out = Vec::new();
+    face_directions_into(layout, point, opts, &mut out);
+    out
+}
+
+/// [`face_directions`] into a reused buffer (cleared first).
+pub fn face_directions_into(
+    layout: &Layout,
+    point: ShadingPoint,
+    opts: &Options,
+    out: &mut Vec<WorldFace>,
+) {
     let frame = Frame::new(point.position, point.axis, opts.seed, opts.rotate_frame);
-    (0..point.hemispheres())
-        .flat_map(|h| {
-            layout.faces().iter().map(move |f| WorldFace {
-                direction: frame.to_world(f.direction, h),
-                solid_angle: f.solid_angle,
-                vector_integral: frame.to_world(f.vector_integral, h),
-                sine_integral: f.sine_integral,
-            })
-        })
-        .collect()
+    out.clear();
+    for h in 0..point.hemispheres() {
+        out.extend(layout.faces().iter().map(|f| WorldFace {
+            direction: frame.to_world(f.direction, h),
+            solid_angle: f.solid_angle,
+            vector_integral: frame.to_world(f.vector_integral, h),
+            sine_integral: f.sine_integral,
+        }));
+    }
 }
 
 /// Ambient occlusion from per-face visibility: for a surface point the cosine-weighted mean

@@ -81,6 +81,51 @@ impl Material {
     }
 }
 
+/// A material prepared for one shading point and eye direction, for evaluating the scattering
+/// function direction by direction (a Monte Carlo reference's needs; igloo itself uses
+/// [`Material::shade`]).
+#[derive(Clone, Debug)]
+pub enum Prepared<'a> {
+    /// Lambert or Kajiya-Kay: evaluated directly.
+    Direct(&'a Material, Vec3, Vec3),
+    /// The fiber's per-point table.
+    Fiber(FiberTable),
+}
+
+impl Material {
+    /// Prepare [`Prepared::eval`] for a point of igloo axis `axis` seen from `wo`.
+    pub fn prepare(&self, axis: Vec3, wo: Vec3) -> Prepared<'_> {
+        match self {
+            Material::Fiber(f) => Prepared::Fiber(f.prepare(axis, wo)),
+            m => Prepared::Direct(m, axis, wo),
+        }
+    }
+}
+
+impl Prepared<'_> {
+    /// The scattering function with its cosine, per unit solid angle, from unit direction
+    /// `wi`: what [`Material::shade`] integrates over each face. Lambert is 0 below the
+    /// surface.
+    pub fn eval(&self, wi: Vec3) -> Vec3 {
+        match self {
+            Prepared::Fiber(t) => t.eval(wi),
+            Prepared::Direct(Material::Lambert { albedo }, n, _) => {
+                *albedo * (n.dot(wi).max(0.0) / PI)
+            }
+            Prepared::Direct(Material::KajiyaKay(kk), t, wo) => {
+                let (t_i, t_o) = (t.dot(wi).clamp(-1.0, 1.0), t.dot(*wo).clamp(-1.0, 1.0));
+                let (cos_i, cos_o) = (
+                    (1.0 - t_i * t_i).max(0.0).sqrt(),
+                    (1.0 - t_o * t_o).max(0.0).sqrt(),
+                );
+                let c = (cos_i * cos_o - t_i * t_o).max(0.0);
+                kk.diffuse * (cos_i / (PI * PI)) + kk.specular * (kk.norm * c.powf(kk.exponent))
+            }
+            Prepared::Direct(Material::Fiber(f), t, wo) => f.prepare(*t, *wo).eval(wi),
+        }
+    }
+}
+
 /// Kajiya-Kay hair: a diffuse and a specular term.
 #[derive(Clone, Debug, PartialEq)]
 pub struct KajiyaKay {
@@ -492,6 +537,44 @@ mod tests {
         let light = vec![Vec3::ONE; faces.len()];
         let l = mat.shade(t, Vec3::X, &faces, &vis, &light);
         assert!((l.x - 1.0).abs() < 0.03, "{l}");
+    }
+
+    /// `Prepared::eval` integrated over the sphere gives what `shade` gives under a constant
+    /// white light with full visibility: the Monte Carlo references and igloo share one BSDF.
+    #[test]
+    fn eval_agrees_with_shade() {
+        let layout = Layout::new(LayoutParams::new(1024)).unwrap();
+        let t = Vec3::new(0.1, 0.3, 0.9).normalize();
+        let wo = Vec3::new(0.8, 0.1, -0.2).normalize();
+        let materials = [
+            Material::Lambert {
+                albedo: Vec3::new(0.7, 0.5, 0.2),
+            },
+            Material::KajiyaKay(
+                KajiyaKay::new(Vec3::new(0.4, 0.3, 0.2), Vec3::splat(0.3), 30.0).unwrap(),
+            ),
+            Material::Fiber(Fiber::from_color(Vec3::new(0.6, 0.4, 0.2)).unwrap()),
+        ];
+        for m in &materials {
+            let strand = !matches!(m, Material::Lambert { .. });
+            let p = if strand {
+                ShadingPoint::strand(Vec3::ZERO, t, None)
+            } else {
+                ShadingPoint::surface(Vec3::ZERO, t)
+            };
+            let faces = face_directions(&layout, p, &Options::default());
+            let ones = vec![1.0; faces.len()];
+            let light = vec![Vec3::ONE; faces.len()];
+            let by_faces = m.shade(t, wo, &faces, &ones, &light);
+            let prepared = m.prepare(t, wo);
+            let n = 200_000;
+            let mc: Vec3 =
+                sphere_points(n).map(|wi| prepared.eval(wi)).sum::<Vec3>() * (4.0 * PI / n as f32);
+            assert!(
+                ((by_faces - mc) / mc).abs().max_element() < 0.02,
+                "{m:?}: {by_faces} vs {mc}"
+            );
+        }
     }
 
     #[test]

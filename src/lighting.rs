@@ -605,6 +605,15 @@ impl EnvironmentMap {
         self.raw.texels[y * self.raw.width + x]
     }
 
+    /// Multiply every texel by `factor` (a UsdLux dome's intensity × colour).
+    pub fn scale(&mut self, factor: Vec3) {
+        let factor = factor.max(Vec3::ZERO);
+        self.texels.iter_mut().for_each(|t| *t *= factor);
+        self.raw.texels.iter_mut().for_each(|t| *t *= factor);
+        self.hot.iter_mut().for_each(|h| h.1 *= factor);
+        self.power *= factor;
+    }
+
     /// The map's total power `∫ L dω` over the sphere.
     pub fn power(&self) -> Vec3 {
         self.power

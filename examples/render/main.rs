@@ -1,47 +1,66 @@
-//! Render host: the built-in hair ball under ambient occlusion, shaded with igloo visibility.
+//! Render host: a hair scene (built-in or loaded) under indirect light, shaded with igloo.
 //!
 //! Primary rays are traced with the pure-Rust BVH ray tracer in [`trace`]; every surface or
-//! strand point they reach is shaded from igloo's per-face visibility (no shadow rays, so no
-//! noise). Semi-transparent strands are composited front to back.
+//! strand point they reach gets igloo's per-face visibility, the light arriving in each face,
+//! and its material's response: no shadow rays, so no sampling noise. Semi-transparent strands
+//! are composited front to back. `--estimator embree` replaces igloo by Monte Carlo rays traced
+//! with Embree at the same primary hits (the reference; needs the `embree` feature).
 //!
 //! ```text
-//! cargo run --release --example render -- [--width W] [--height H] [--spp N] [--faces F]
-//!     [--far-field K|off] [--threads N] [--out PATH.png]
+//! cargo run --release --example render -- [--scene PATH] [--lighting ao|sky|area|...]
+//!     [--width W] [--height H] [--spp N] [--out PATH.png|.exr]...
 //! ```
 
+mod output;
+mod setup;
 mod trace;
 
 use glam::Vec3;
-use igloo::{
-    BuiltinParams, BuiltinScene, Layout, LayoutParams, Options, Scene, ShadingPoint, Workspace,
-};
+use igloo::io::SceneDescription;
+use igloo::lighting::Lighting;
+use igloo::shading::{Fiber, KajiyaKay, Material};
+use igloo::{Layout, LayoutParams, Options, Scene, ShadingPoint, Workspace, WorldFace};
 use rayon::prelude::*;
+use setup::{LightingChoice, ShadingData};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use trace::{Hit, RtScene, RtSegment, RtTriangle};
 
 const USAGE: &str = "\
-usage: render [--width W] [--height H] [--spp N] [--faces F] [--density R|off]
-              [--far-field K|off] [--threads N] [--out PATH.png]
+usage: render [options]
 
-  --width W        image width in pixels (default 720)
-  --height H       image height in pixels (default 486)
-  --spp N          primary samples per pixel, stratified (default 1: the pixel centre)
-  --faces F        igloo faces per hemisphere (default 256)
-  --density R      far field from a density grid beyond distance R (scene units);
-                   `off` projects every segment (default 0.1)
-  --far-field K    far field from BVH clusters smaller than K faces, used when --density
-                   is off; `off` disables it (default off)
-  --threads N      worker threads (default: all cores)
-  --out PATH       output image; only .png is supported (default igloo.png)";
+  --scene PATH       .usd/.usda/.usdc, .gltf/.glb, .hair or .obj (default: the built-in
+                     hair ball: 10,000 strands x 32 segments on a sphere over a ground)
+  --camera NAME      the file's camera of this name (default: its first, else one framing
+                     the hair)
+  --width W          image width in pixels (default 720)
+  --height H         image height in pixels (default 486)
+  --spp N            primary samples per pixel, stratified (default 1: the pixel centre)
+  --lighting L       ao | sky | area | rgb-area | env=PATH (.exr, .hdr) | scene
+                     (default ao: white environment of radiance 1, white surfaces)
+  --hair-opacity A   strand opacity where the file gives none (built-in: 0.35)
+  --hair-model M     fiber (d'Eon/Chiang, default) | kajiya-kay
+  --estimator E      igloo (default) | embree (Monte Carlo reference, same primary hits)
+  --rays N           Monte Carlo rays per shading point for --estimator embree (default 256)
+  --faces F          igloo faces per hemisphere (default 256)
+  --density R        far field from a density grid beyond distance R (in units of the
+                     hair's radius / 10 for loaded scenes); `off` projects every segment
+                     (default 0.1)
+  --far-field K      far field from BVH clusters smaller than K faces, used when --density
+                     is off; `off` disables it (default off)
+  --threads N        worker threads (default: all cores)
+  --out PATH         output image, .png (sRGB, 8 bit) or .exr (linear float RGBA);
+                     repeatable (default igloo.png)";
 
 /// Largest accepted image side; keeps pixel indices in `u32` and memory bounded.
 const MAX_SIDE: u32 = 16_384;
 /// Largest accepted sample count per pixel.
 const MAX_SPP: u32 = 4_096;
+/// Largest accepted Monte Carlo ray count per shading point.
+const MAX_RAYS: u32 = 1 << 20;
 /// Most strands composited along one primary ray before it looks only for what is behind.
 const MAX_LAYERS: usize = 8;
 /// Transmittance below which compositing stops.
@@ -51,30 +70,51 @@ const DENSITY_RESOLUTION: u32 = 128;
 /// Seed of the per-pixel sample pattern.
 const PIXEL_SEED: u32 = 0x1e1_0000;
 
+/// Which estimator shades the points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Estimator {
+    Igloo,
+    Embree,
+}
+
 /// Command-line settings.
 #[derive(Clone, Debug, PartialEq)]
 struct Args {
+    scene: Option<PathBuf>,
+    camera: Option<String>,
     width: u32,
     height: u32,
     spp: u32,
+    lighting: LightingChoice,
+    hair_opacity: Option<f32>,
+    kajiya_kay: bool,
+    estimator: Estimator,
+    rays: u32,
     faces: u32,
     far_field: Option<f32>,
     density: Option<f32>,
     threads: Option<usize>,
-    out: PathBuf,
+    outs: Vec<PathBuf>,
 }
 
 impl Default for Args {
     fn default() -> Self {
         Args {
+            scene: None,
+            camera: None,
             width: 720,
             height: 486,
             spp: 1,
+            lighting: LightingChoice::Ao,
+            hair_opacity: None,
+            kajiya_kay: false,
+            estimator: Estimator::Igloo,
+            rays: 256,
             faces: 256,
             far_field: None,
             density: Some(0.1),
             threads: None,
-            out: PathBuf::from("igloo.png"),
+            outs: Vec::new(),
         }
     }
 }
@@ -86,7 +126,7 @@ enum Command {
 }
 
 /// Parse the arguments after the program name. Accepts `--flag value` and `--flag=value`;
-/// a repeated flag takes its last value.
+/// a repeated flag takes its last value, except `--out`, which adds an output.
 fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String> {
     let mut a = Args::default();
     let mut it = args.into_iter();
@@ -99,9 +139,16 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             _ => (arg, None),
         };
         let known = [
+            "--scene",
+            "--camera",
             "--width",
             "--height",
             "--spp",
+            "--lighting",
+            "--hair-opacity",
+            "--hair-model",
+            "--estimator",
+            "--rays",
             "--faces",
             "--far-field",
             "--density",
@@ -116,16 +163,49 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             None => it.next().ok_or_else(|| format!("`{flag}` needs a value"))?,
         };
         match flag.as_str() {
+            "--scene" => a.scene = Some(PathBuf::from(value)),
+            "--camera" => a.camera = Some(value),
             "--width" => a.width = parse_count(&flag, &value, 1, MAX_SIDE)?,
             "--height" => a.height = parse_count(&flag, &value, 1, MAX_SIDE)?,
             "--spp" => a.spp = parse_count(&flag, &value, 1, MAX_SPP)?,
+            "--lighting" => a.lighting = LightingChoice::parse(&value)?,
+            "--hair-opacity" => match value.parse::<f32>() {
+                Ok(x) if (0.0..=1.0).contains(&x) => a.hair_opacity = Some(x),
+                _ => return Err(format!("`--hair-opacity` must be in [0, 1], got `{value}`")),
+            },
+            "--hair-model" => {
+                a.kajiya_kay = match value.as_str() {
+                    "fiber" => false,
+                    "kajiya-kay" | "kk" => true,
+                    _ => {
+                        return Err(format!(
+                            "`--hair-model` must be fiber or kajiya-kay, got `{value}`"
+                        ))
+                    }
+                }
+            }
+            "--estimator" => {
+                a.estimator = match value.as_str() {
+                    "igloo" => Estimator::Igloo,
+                    "embree" => Estimator::Embree,
+                    _ => {
+                        return Err(format!(
+                            "`--estimator` must be igloo or embree, got `{value}`"
+                        ))
+                    }
+                }
+            }
+            "--rays" => a.rays = parse_count(&flag, &value, 1, MAX_RAYS)?,
             "--faces" => a.faces = parse_count(&flag, &value, 1, igloo::MAX_FACES)?,
             "--threads" => a.threads = Some(parse_count(&flag, &value, 1, 4_096)? as usize),
             "--far-field" => a.far_field = parse_optional(&flag, &value)?,
             "--density" => a.density = parse_optional(&flag, &value)?,
-            "--out" => a.out = parse_out(&value)?,
+            "--out" => a.outs.push(output::parse_out(&value)?),
             _ => unreachable!("flag checked against the known list"),
         }
+    }
+    if a.outs.is_empty() {
+        a.outs.push(PathBuf::from("igloo.png"));
     }
     Ok(Command::Render(a))
 }
@@ -153,51 +233,78 @@ fn parse_optional(flag: &str, value: &str) -> Result<Option<f32>, String> {
     }
 }
 
-/// An output path ending in `.png` (the only format for now).
-fn parse_out(value: &str) -> Result<PathBuf, String> {
-    let path = PathBuf::from(value);
-    let is_png = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    if !is_png {
-        return Err(format!(
-            "`--out` must name a .png file (the only supported format), got `{value}`"
-        ));
-    }
-    Ok(path)
-}
-
 /// Pinhole camera.
 struct Camera {
     eye: Vec3,
     forward: Vec3,
     right: Vec3,
     up: Vec3,
-    /// `tan(fov_y / 2)`.
-    tan_half: f32,
+    /// `tan(fov_x / 2)`.
+    tan_half_x: f32,
     aspect: f32,
 }
 
 impl Camera {
-    fn look_at(eye: Vec3, target: Vec3, up: Vec3, fov_y_degrees: f32, aspect: f32) -> Camera {
-        let forward = (target - eye).normalize();
-        let right = forward.cross(up).normalize();
+    /// From a file's camera (looking down its -Z, +Y up), for an image of `aspect`.
+    fn from_io(c: &igloo::io::Camera, aspect: f32) -> Camera {
+        let m = c.to_world;
+        let forward = m.transform_vector3(Vec3::NEG_Z).normalize();
+        let up0 = m.transform_vector3(Vec3::Y).normalize();
+        let right = forward.cross(up0).normalize();
         Camera {
-            eye,
+            eye: m.transform_point3(Vec3::ZERO),
             forward,
             right,
             up: right.cross(forward),
-            tan_half: (0.5 * fov_y_degrees.to_radians()).tan(),
+            tan_half_x: (0.5 * c.horizontal_fov_for(aspect)).tan(),
             aspect,
         }
     }
 
     /// Unit direction through the image point `(sx, sy)` in `[0, 1]^2`, `(0, 0)` the top left.
     fn ray(&self, sx: f32, sy: f32) -> Vec3 {
-        let x = (2.0 * sx - 1.0) * self.tan_half * self.aspect;
-        let y = (1.0 - 2.0 * sy) * self.tan_half;
+        let x = (2.0 * sx - 1.0) * self.tan_half_x;
+        let y = (1.0 - 2.0 * sy) * self.tan_half_x / self.aspect;
         (self.forward + self.right * x + self.up * y).normalize()
     }
+}
+
+/// The camera: the named one, the file's first, or one framing the hair.
+fn choose_camera(
+    desc: &SceneDescription,
+    name: Option<&str>,
+    aspect: f32,
+) -> Result<Camera, String> {
+    if let Some(name) = name {
+        return desc
+            .cameras
+            .iter()
+            .find(|c| c.name == name)
+            .map(|c| Camera::from_io(c, aspect))
+            .ok_or_else(|| {
+                let names: Vec<&str> = desc.cameras.iter().map(|c| c.name.as_str()).collect();
+                format!(
+                    "no camera `{name}` in the scene (it has: {})",
+                    if names.is_empty() {
+                        "none".to_string()
+                    } else {
+                        names.join(", ")
+                    }
+                )
+            });
+    }
+    if let Some(c) = desc.cameras.first() {
+        return Ok(Camera::from_io(c, aspect));
+    }
+    let (c, r) = setup::subject_bounds(desc);
+    let eye = c + r * Vec3::new(0.0, 0.35, 2.9);
+    let cam = igloo::io::Camera {
+        name: "auto".to_string(),
+        to_world: igloo::builtin::look_at(eye, c, Vec3::Y),
+        horizontal_fov: None,
+        vertical_fov: Some(40f32.to_radians()),
+    };
+    Ok(Camera::from_io(&cam, aspect))
 }
 
 /// Everything a render thread reads.
@@ -206,24 +313,45 @@ struct Renderer {
     scene: Scene,
     layout: Layout,
     opts: Options,
+    lighting: Lighting,
+    shading: ShadingData,
     camera: Camera,
+    ao: bool,
+    /// Whether rays that leave the scene see the environment (environment maps) rather than
+    /// a transparent background.
+    background: bool,
+    kajiya_kay: bool,
+    #[cfg(feature = "embree")]
+    embree: Option<reference::Reference>,
     width: u32,
     height: u32,
     spp: u32,
 }
 
-/// Per-thread scratch: igloo's workspace and a visibility buffer.
+/// Per-thread scratch: igloo's workspace and per-face buffers, and the time spent.
 struct ThreadState {
     ws: Workspace,
     vis: Vec<f32>,
+    faces: Vec<WorldFace>,
+    incident: Vec<Vec3>,
+    visibility_ns: u64,
+    shading_ns: u64,
 }
 
 impl Renderer {
     /// Build both scenes (igloo's for visibility, the ray tracer's for primary rays) from the
     /// same strands and triangles.
-    fn new(args: &Args, layout: Layout) -> Result<Renderer, igloo::Error> {
-        let built = BuiltinScene::new(&BuiltinParams::default());
-        let segments: Vec<RtSegment> = built
+    fn new(
+        args: &Args,
+        desc: SceneDescription,
+        layout: Layout,
+        lighting: Lighting,
+    ) -> Result<Renderer, String> {
+        let aspect = args.width as f32 / args.height as f32;
+        let camera = choose_camera(&desc, args.camera.as_deref(), aspect)?;
+        let shading = ShadingData::new(&desc);
+        let triangles = desc.triangles();
+        let segments: Vec<RtSegment> = desc
             .strands
             .segments()
             .map(|(strand, s)| RtSegment {
@@ -234,34 +362,58 @@ impl Renderer {
                 strand,
             })
             .collect();
-        let triangles: Vec<RtTriangle> = built
-            .triangles
-            .iter()
-            .map(|t| RtTriangle { v: t.v })
-            .collect();
-        let rt = RtScene::new(segments, triangles);
-        let mut scene = Scene::new(built.strands, built.triangles)?;
+        if segments.len() + triangles.len() >= trace::MAX_REFS {
+            return Err(format!(
+                "the scene has {} primitives; the primary ray tracer takes at most {}",
+                segments.len() + triangles.len(),
+                trace::MAX_REFS - 1
+            ));
+        }
+        let rt = RtScene::new(
+            segments,
+            triangles.iter().map(|t| RtTriangle { v: t.v }).collect(),
+        );
+        // Density grid distances scale with the hair: the built-in ball has radius ~1.8.
+        let (_, radius) = setup::subject_bounds(&desc);
+        let unit = if args.scene.is_some() {
+            radius / 1.8
+        } else {
+            1.0
+        };
+        #[cfg(feature = "embree")]
+        let embree = match args.estimator {
+            Estimator::Embree => Some(reference::Reference::new(&desc, args.rays)?),
+            Estimator::Igloo => None,
+        };
+        #[cfg(not(feature = "embree"))]
+        if args.estimator == Estimator::Embree {
+            return Err(
+                "`--estimator embree` needs a build with `--features embree` (and libembree-dev)"
+                    .to_string(),
+            );
+        }
+        let mut scene = Scene::new(desc.strands, triangles).map_err(|e| e.to_string())?;
         if args.density.is_some() {
             scene = scene.with_density(DENSITY_RESOLUTION);
         }
         let opts = Options {
             far_field: args.far_field,
-            density_beyond: args.density,
+            density_beyond: args.density.map(|d| d * unit),
             ..Default::default()
         };
-        let camera = Camera::look_at(
-            Vec3::new(0.0, 0.8, 6.0),
-            Vec3::new(0.0, -0.1, 0.0),
-            Vec3::Y,
-            40.0,
-            args.width as f32 / args.height as f32,
-        );
         Ok(Renderer {
             rt,
             scene,
             layout,
             opts,
+            lighting,
+            shading,
             camera,
+            ao: args.lighting == LightingChoice::Ao,
+            background: matches!(args.lighting, LightingChoice::Env(_)),
+            kajiya_kay: args.kajiya_kay,
+            #[cfg(feature = "embree")]
+            embree,
             width: args.width,
             height: args.height,
             spp: args.spp,
@@ -269,17 +421,58 @@ impl Renderer {
     }
 
     fn thread_state(&self) -> ThreadState {
+        let n = 2 * self.layout.face_count();
         ThreadState {
             ws: Workspace::default(),
-            vis: vec![0.0; 2 * self.layout.face_count()],
+            vis: vec![0.0; n],
+            faces: Vec::with_capacity(n),
+            incident: vec![Vec3::ZERO; n],
+            visibility_ns: 0,
+            shading_ns: 0,
         }
     }
 
-    /// Ambient occlusion at one point: igloo visibility weighted by the point's lobe.
-    fn shade(&self, point: ShadingPoint, st: &mut ThreadState) -> Result<f32, igloo::Error> {
+    /// The hair material of a segment of colour `color`.
+    fn hair_material(&self, color: Vec3) -> Material {
+        if self.ao {
+            Material::KajiyaKay(
+                KajiyaKay::new(Vec3::ONE, Vec3::ZERO, 1.0).expect("valid constants"),
+            )
+        } else if self.kajiya_kay {
+            Material::KajiyaKay(
+                KajiyaKay::new(color, Vec3::splat(0.25), 60.0).expect("valid constants"),
+            )
+        } else {
+            Material::Fiber(Fiber::from_color(color).expect("colour is finite"))
+        }
+    }
+
+    /// Radiance toward `wo` from one point.
+    fn shade(
+        &self,
+        point: ShadingPoint,
+        wo: Vec3,
+        material: &Material,
+        st: &mut ThreadState,
+    ) -> Result<Vec3, String> {
+        #[cfg(feature = "embree")]
+        if let Some(reference) = &self.embree {
+            return Ok(reference.shade(point, wo, material, &self.lighting));
+        }
+        let t0 = Instant::now();
         self.scene
-            .visibility(&self.layout, point, &self.opts, &mut st.ws, &mut st.vis)?;
-        Ok(igloo::ambient_occlusion(&self.layout, point, &st.vis))
+            .visibility(&self.layout, point, &self.opts, &mut st.ws, &mut st.vis)
+            .map_err(|e| e.to_string())?;
+        let t1 = Instant::now();
+        igloo::face_directions_into(&self.layout, point, &self.opts, &mut st.faces);
+        self.lighting
+            .incident(&self.layout, point, &self.opts, &mut st.incident)
+            .map_err(|e| e.to_string())?;
+        let n = st.faces.len();
+        let l = material.shade(point.axis, wo, &st.faces, &st.vis[..n], &st.incident[..n]);
+        st.visibility_ns += (t1 - t0).as_nanos() as u64;
+        st.shading_ns += t1.elapsed().as_nanos() as u64;
+        Ok(l)
     }
 
     /// Shade the triangle hit at distance `t` along `dir`.
@@ -289,34 +482,53 @@ impl Renderer {
         t: f32,
         dir: Vec3,
         st: &mut ThreadState,
-    ) -> Result<f32, igloo::Error> {
+    ) -> Result<Vec3, String> {
         let v = self.rt.triangles[index].v;
-        // The geometric normal, turned towards the viewer: the side the ray sees is the one
-        // to shade, whatever the winding.
-        let mut n = (v[1] - v[0]).cross(v[2] - v[0]).normalize_or(-dir);
-        if n.dot(dir) > 0.0 {
+        let p = self.camera.eye + dir * t;
+        // Barycentric shading normal, on the side the ray sees.
+        let geometric = (v[1] - v[0]).cross(v[2] - v[0]);
+        let area2 = geometric.length_squared().max(1e-30);
+        let b1 = (p - v[0]).cross(v[2] - v[0]).dot(geometric) / area2;
+        let b2 = (v[1] - v[0]).cross(p - v[0]).dot(geometric) / area2;
+        let [n0, n1, n2] = self.shading.tri_normals[index];
+        let mut n =
+            (n0 * (1.0 - b1 - b2) + n1 * b1 + n2 * b2).normalize_or(geometric.normalize_or(-dir));
+        let mut g = geometric.normalize_or(-dir);
+        if g.dot(dir) > 0.0 {
+            g = -g;
+        }
+        if n.dot(g) < 0.0 {
             n = -n;
         }
-        let p = self.camera.eye + dir * t;
-        let p = p + n * (1e-4 * (1.0 + p.length()));
-        self.shade(ShadingPoint::surface(p, n), st)
+        let p = p + g * (1e-4 * (1.0 + p.length()));
+        let albedo = if self.ao {
+            Vec3::ONE
+        } else {
+            self.shading.tri_colors[index]
+        };
+        self.shade(
+            ShadingPoint::surface(p, n),
+            -dir,
+            &Material::Lambert { albedo },
+            st,
+        )
     }
 
-    /// Premultiplied value and coverage seen along `dir`, with the number of points shaded.
+    /// Premultiplied colour and coverage seen along `dir`, with the number of points shaded.
     ///
-    /// Strands are composited front to back: a strand of opacity `a` adds `T a AO` and leaves
+    /// Strands are composited front to back: a strand of opacity `a` adds `T a L` and leaves
     /// `T (1 - a)`. Each strand counts once per ray (as in the ray tracer's transmittance), so
     /// the ray continues past it ignoring that strand's other segments. After `MAX_LAYERS`
     /// strands, or once `T < MIN_TRANSMITTANCE`, it only asks what is behind: an opaque
     /// triangle (coverage 1) or the background (colour 0, coverage `1 - T`).
-    fn trace(&self, dir: Vec3, st: &mut ThreadState) -> Result<(f32, f32, u64), igloo::Error> {
+    fn trace(&self, dir: Vec3, st: &mut ThreadState) -> Result<(Vec3, f32, u64), String> {
         let eye = self.camera.eye;
-        let mut value = 0.0;
+        let mut value = Vec3::ZERO;
         let mut transmittance = 1.0f32;
         let mut shaded = 0u64;
         let mut passed = [0u32; MAX_LAYERS];
         let mut layers = 0;
-        let mut last_strand_ao = 0.0;
+        let mut last_strand = Vec3::ZERO;
         let mut t_min = trace::T_MIN;
         while layers < MAX_LAYERS && transmittance >= MIN_TRANSMITTANCE {
             let hit =
@@ -325,6 +537,10 @@ impl Renderer {
                         !passed[..layers].contains(&s.strand)
                     });
             match hit {
+                None if self.background => {
+                    let env = self.lighting.radiance(eye, dir);
+                    return Ok((value + transmittance * env, 1.0, shaded));
+                }
                 None => return Ok((value, 1.0 - transmittance, shaded)),
                 Some((t, Hit::Triangle { index })) => {
                     value += transmittance * self.shade_triangle(index, t, dir, st)?;
@@ -344,9 +560,10 @@ impl Renderer {
                         axis.normalize_or(Vec3::Y),
                         Some(seg.strand),
                     );
-                    last_strand_ao = self.shade(point, st)?;
+                    let material = self.hair_material(self.shading.seg_colors[index]);
+                    last_strand = self.shade(point, -dir, &material, st)?;
                     shaded += 1;
-                    value += transmittance * seg.opacity * last_strand_ao;
+                    value += transmittance * seg.opacity * last_strand;
                     transmittance *= 1.0 - seg.opacity;
                 }
             }
@@ -366,27 +583,32 @@ impl Renderer {
                     shaded += 1;
                     self.shade_triangle(index, t, dir, st)?
                 } else {
-                    last_strand_ao
+                    last_strand
                 };
                 Ok((value + transmittance * behind, 1.0, shaded))
             }
             // Nothing (segments are filtered out): the background shows through.
+            _ if self.background => Ok((
+                value + transmittance * self.lighting.radiance(eye, dir),
+                1.0,
+                shaded,
+            )),
             _ => Ok((value, 1.0 - transmittance, shaded)),
         }
     }
 
-    /// Render row `y` into `out` (RGBA8); returns the number of points shaded.
+    /// Render row `y` into `out` (premultiplied linear RGBA); returns the points shaded.
     fn render_row(
         &self,
         y: u32,
-        out: &mut [u8],
+        out: &mut [[f32; 4]],
         st: &mut ThreadState,
-    ) -> Result<u64, igloo::Error> {
+    ) -> Result<u64, String> {
         let (w, h) = (self.width as f32, self.height as f32);
         let mut shaded = 0;
-        for (x, px) in out.chunks_exact_mut(4).enumerate() {
+        for (x, px) in out.iter_mut().enumerate() {
             let pixel = y * self.width + x as u32;
-            let (mut value, mut alpha) = (0.0, 0.0);
+            let (mut value, mut alpha) = (Vec3::ZERO, 0.0);
             for s in 0..self.spp {
                 // One sample sits at the pixel centre; more are an Owen-scrambled Sobol set,
                 // stratified within the pixel and fixed by the pixel index.
@@ -401,40 +623,15 @@ impl Renderer {
                 alpha += a;
                 shaded += n;
             }
-            let (value, alpha) = (value / self.spp as f32, alpha / self.spp as f32);
-            // PNG stores straight (not premultiplied) colour.
-            let grey = if alpha > 0.0 { value / alpha } else { 0.0 };
-            let c = to_u8(linear_to_srgb(grey));
-            px.copy_from_slice(&[c, c, c, to_u8(alpha)]);
+            let inv = 1.0 / self.spp as f32;
+            *px = (value * inv).extend(alpha * inv).to_array();
         }
         Ok(shaded)
     }
 }
 
-/// The sRGB transfer function.
-fn linear_to_srgb(c: f32) -> f32 {
-    let c = c.clamp(0.0, 1.0);
-    if c <= 0.003_130_8 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-fn to_u8(c: f32) -> u8 {
-    (c.clamp(0.0, 1.0) * 255.0).round() as u8
-}
-
-/// Write RGBA8 pixels as an sRGB PNG.
-fn write_png(file: std::fs::File, width: u32, height: u32, rgba: &[u8]) -> Result<(), String> {
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
-    enc.set_color(png::ColorType::Rgba);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
-    let mut writer = enc.write_header().map_err(|e| e.to_string())?;
-    writer.write_image_data(rgba).map_err(|e| e.to_string())?;
-    writer.finish().map_err(|e| e.to_string())
-}
+#[cfg(feature = "embree")]
+mod reference;
 
 /// Redraw `rows done / total` with an ETA on stderr every so often until `finished` is set.
 fn show_progress(rows: &AtomicUsize, total: usize, finished: &AtomicBool, start: Instant) {
@@ -467,15 +664,23 @@ enum Failure {
 fn run(args: &Args) -> Result<(), Failure> {
     use Failure::{BadArgument, Failed};
     let start = Instant::now();
-    // Open the output and check the options before the (long) preparation, so that a bad
+    // Check the outputs and the options before the (long) preparation, so that a bad
     // argument fails at once.
-    let file = std::fs::File::create(&args.out)
-        .map_err(|e| BadArgument(format!("cannot create `{}`: {e}", args.out.display())))?;
+    for out in &args.outs {
+        output::check_writable(out).map_err(BadArgument)?;
+    }
     let layout = Layout::new(LayoutParams::new(args.faces))
         .map_err(|e| BadArgument(format!("`--faces {}`: {e}", args.faces)))?;
+    let desc = setup::load_scene(args.scene.as_deref(), args.hair_opacity).map_err(Failed)?;
+    let mut warnings = std::mem::take(&mut desc.warnings.clone());
+    let lighting =
+        setup::lighting(&args.lighting, &desc, args.faces, &mut warnings).map_err(Failed)?;
+    for w in &warnings {
+        eprintln!("render: warning: {w}");
+    }
+    let loaded = start.elapsed();
 
-    let renderer = Renderer::new(args, layout)
-        .map_err(|e| Failed(format!("cannot prepare the scene: {e}")))?;
+    let renderer = Renderer::new(args, desc, layout, lighting).map_err(Failed)?;
     let prepared = start.elapsed();
 
     let mut builder = rayon::ThreadPoolBuilder::new();
@@ -487,9 +692,10 @@ fn run(args: &Args) -> Result<(), Failure> {
         .map_err(|e| Failed(format!("cannot start the worker threads: {e}")))?;
 
     let (w, h) = (args.width as usize, args.height as usize);
-    let mut rgba = vec![0u8; 4 * w * h];
+    let mut rgba = vec![[0f32; 4]; w * h];
     let rows_done = AtomicUsize::new(0);
     let finished = AtomicBool::new(false);
+    let (visibility_ns, shading_ns) = (AtomicU64::new(0), AtomicU64::new(0));
     let render_start = Instant::now();
     let shaded = std::thread::scope(|s| {
         let progress = std::io::stderr()
@@ -498,12 +704,15 @@ fn run(args: &Args) -> Result<(), Failure> {
         // Rows are the unit of work: about as long as each other once rayon steals, and
         // each thread keeps its own workspace across the rows it takes.
         let result = pool.install(|| {
-            rgba.par_chunks_mut(4 * w)
+            rgba.par_chunks_mut(w)
                 .enumerate()
                 .map_init(
                     || renderer.thread_state(),
                     |st, (y, row)| {
+                        let (v0, s0) = (st.visibility_ns, st.shading_ns);
                         let n = renderer.render_row(y as u32, row, st);
+                        visibility_ns.fetch_add(st.visibility_ns - v0, Ordering::Relaxed);
+                        shading_ns.fetch_add(st.shading_ns - s0, Ordering::Relaxed);
                         rows_done.fetch_add(1, Ordering::Relaxed);
                         n
                     },
@@ -517,21 +726,30 @@ fn run(args: &Args) -> Result<(), Failure> {
         }
         result
     })
-    .map_err(|e| Failed(format!("visibility query failed: {e}")))?;
+    .map_err(|e| Failed(format!("shading failed: {e}")))?;
     let render_time = render_start.elapsed();
 
-    write_png(file, args.width, args.height, &rgba)
-        .map_err(|e| Failed(format!("cannot write `{}`: {e}", args.out.display())))?;
+    let write_start = Instant::now();
+    for out in &args.outs {
+        output::write(out, args.width, args.height, &rgba)
+            .map_err(|e| Failed(format!("cannot write `{}`: {e}", out.display())))?;
+    }
+    let write_time = write_start.elapsed();
 
     let secs = render_time.as_secs_f64();
+    let cpu = |ns: &AtomicU64| ns.load(Ordering::Relaxed) as f64 * 1e-9;
     println!(
-        "rendered {}x{} at {} spp in {:.2} s (prepare {:.2} s, render {:.2} s; {} shading points, {:.0} points/s)",
+        "rendered {}x{} at {} spp in {:.2} s (load {:.2} s, prepare {:.2} s, render {:.2} s [visibility {:.2} s, shading {:.2} s of thread time], write {:.2} s; {} shading points, {:.0} points/s)",
         args.width,
         args.height,
         args.spp,
         start.elapsed().as_secs_f64(),
-        prepared.as_secs_f64(),
+        loaded.as_secs_f64(),
+        (prepared - loaded).as_secs_f64(),
         secs,
+        cpu(&visibility_ns),
+        cpu(&shading_ns),
+        write_time.as_secs_f64(),
         shaded,
         shaded as f64 / secs.max(1e-9),
     );
@@ -565,7 +783,6 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::Path;
 
     fn parse(args: &[&str]) -> Result<Command, String> {
         parse_args(args.iter().map(|s| s.to_string()))
@@ -576,20 +793,28 @@ mod tests {
         let Ok(Command::Render(a)) = parse(&[]) else {
             panic!("no arguments must parse")
         };
-        assert_eq!(a, Args::default());
+        assert_eq!(a.outs, vec![PathBuf::from("igloo.png")]);
+        assert_eq!((a.width, a.height, a.spp, a.faces), (720, 486, 1, 256));
+        assert_eq!(a.lighting, LightingChoice::Ao);
         let Ok(Command::Render(a)) = parse(&[
             "--width=96",
             "--height",
             "64",
             "--far-field",
             "off",
+            "--lighting",
+            "env=sky.exr",
+            "--hair-model=kajiya-kay",
             "--out",
             "x.PNG",
+            "--out=y.exr",
         ]) else {
             panic!("valid arguments must parse")
         };
         assert_eq!((a.width, a.height, a.far_field), (96, 64, None));
-        assert_eq!(a.out, Path::new("x.PNG"));
+        assert_eq!(a.lighting, LightingChoice::Env(PathBuf::from("sky.exr")));
+        assert!(a.kajiya_kay);
+        assert_eq!(a.outs, vec![PathBuf::from("x.PNG"), PathBuf::from("y.exr")]);
     }
 
     #[test]
@@ -607,20 +832,16 @@ mod tests {
             &["--threads", "0"],
             &["--out", "a.pfm"],
             &["--out", "png"],
+            &["--lighting", "moon"],
+            &["--lighting", "env="],
+            &["--hair-opacity", "1.5"],
+            &["--hair-model", "fur"],
+            &["--estimator", "mitsuba"],
+            &["--rays", "0"],
             &["--bogus"],
             &["extra"],
         ] {
             assert!(parse(bad).is_err(), "{bad:?} must be rejected");
         }
-    }
-
-    #[test]
-    fn srgb_endpoints() {
-        assert_eq!(to_u8(linear_to_srgb(0.0)), 0);
-        assert_eq!(to_u8(linear_to_srgb(1.0)), 255);
-        // The two pieces of the curve meet at the knee, and mid grey is 188 (0.7354 * 255).
-        let knee = 0.003_130_8f32;
-        assert!((12.92 * knee - (1.055 * knee.powf(1.0 / 2.4) - 0.055)).abs() < 1e-6);
-        assert_eq!(to_u8(linear_to_srgb(0.5)), 188);
     }
 }

@@ -80,7 +80,7 @@ const LEAF_BIT: u32 = 1 << 31;
 /// Unused child slot.
 const EMPTY_CHILD: u32 = u32::MAX;
 /// Leaf starts must fit in 28 bits.
-const MAX_REFS: usize = 1 << 28;
+pub const MAX_REFS: usize = 1 << 28;
 
 /// Traversal node: 4-wide BVH node whose child boxes are quantized to 8
 /// bits per plane relative to the node box (one cache line). A decoded

@@ -328,6 +328,13 @@ struct Renderer {
     spp: u32,
 }
 
+/// Thread time spent in visibility and in shading, summed over threads.
+#[derive(Default)]
+struct Counters {
+    visibility_ns: AtomicU64,
+    shading_ns: AtomicU64,
+}
+
 /// Per-thread scratch: igloo's workspace and per-face buffers, and the time spent.
 struct ThreadState {
     ws: Workspace,
@@ -597,6 +604,39 @@ impl Renderer {
         }
     }
 
+    /// Render the image on the current rayon pool: premultiplied linear RGBA, row 0 at the top,
+    /// and the number of points shaded. Rows are the unit of work: about as long as each other
+    /// once rayon steals, and each thread keeps its own workspace across the rows it takes.
+    /// The result does not depend on the number of threads.
+    fn render(
+        &self,
+        rows_done: &AtomicUsize,
+        counters: &Counters,
+    ) -> Result<(Vec<[f32; 4]>, u64), String> {
+        let w = self.width as usize;
+        let mut rgba = vec![[0f32; 4]; w * self.height as usize];
+        let shaded = rgba
+            .par_chunks_mut(w)
+            .enumerate()
+            .map_init(
+                || self.thread_state(),
+                |st, (y, row)| {
+                    let (v0, s0) = (st.visibility_ns, st.shading_ns);
+                    let n = self.render_row(y as u32, row, st);
+                    counters
+                        .visibility_ns
+                        .fetch_add(st.visibility_ns - v0, Ordering::Relaxed);
+                    counters
+                        .shading_ns
+                        .fetch_add(st.shading_ns - s0, Ordering::Relaxed);
+                    rows_done.fetch_add(1, Ordering::Relaxed);
+                    n
+                },
+            )
+            .try_reduce(|| 0, |a, b| Ok(a + b))?;
+        Ok((rgba, shaded))
+    }
+
     /// Render row `y` into `out` (premultiplied linear RGBA); returns the points shaded.
     fn render_row(
         &self,
@@ -691,34 +731,16 @@ fn run(args: &Args) -> Result<(), Failure> {
         .build()
         .map_err(|e| Failed(format!("cannot start the worker threads: {e}")))?;
 
-    let (w, h) = (args.width as usize, args.height as usize);
-    let mut rgba = vec![[0f32; 4]; w * h];
     let rows_done = AtomicUsize::new(0);
     let finished = AtomicBool::new(false);
-    let (visibility_ns, shading_ns) = (AtomicU64::new(0), AtomicU64::new(0));
+    let counters = Counters::default();
     let render_start = Instant::now();
-    let shaded = std::thread::scope(|s| {
+    let h = args.height as usize;
+    let (rgba, shaded) = std::thread::scope(|s| {
         let progress = std::io::stderr()
             .is_terminal()
             .then(|| s.spawn(|| show_progress(&rows_done, h, &finished, render_start)));
-        // Rows are the unit of work: about as long as each other once rayon steals, and
-        // each thread keeps its own workspace across the rows it takes.
-        let result = pool.install(|| {
-            rgba.par_chunks_mut(w)
-                .enumerate()
-                .map_init(
-                    || renderer.thread_state(),
-                    |st, (y, row)| {
-                        let (v0, s0) = (st.visibility_ns, st.shading_ns);
-                        let n = renderer.render_row(y as u32, row, st);
-                        visibility_ns.fetch_add(st.visibility_ns - v0, Ordering::Relaxed);
-                        shading_ns.fetch_add(st.shading_ns - s0, Ordering::Relaxed);
-                        rows_done.fetch_add(1, Ordering::Relaxed);
-                        n
-                    },
-                )
-                .try_reduce(|| 0, |a, b| Ok(a + b))
-        });
+        let result = pool.install(|| renderer.render(&rows_done, &counters));
         finished.store(true, Ordering::Relaxed);
         if let Some(p) = progress {
             p.thread().unpark();
@@ -727,6 +749,7 @@ fn run(args: &Args) -> Result<(), Failure> {
         result
     })
     .map_err(|e| Failed(format!("shading failed: {e}")))?;
+    let (visibility_ns, shading_ns) = (counters.visibility_ns, counters.shading_ns);
     let render_time = render_start.elapsed();
 
     let write_start = Instant::now();
@@ -815,6 +838,49 @@ mod tests {
         assert_eq!(a.lighting, LightingChoice::Env(PathBuf::from("sky.exr")));
         assert!(a.kajiya_kay);
         assert_eq!(a.outs, vec![PathBuf::from("x.PNG"), PathBuf::from("y.exr")]);
+    }
+
+    /// Images are bit-identical for 1 and 3 threads, and from run to run.
+    #[test]
+    fn images_do_not_depend_on_threads() {
+        let args = Args {
+            width: 40,
+            height: 27,
+            lighting: LightingChoice::Area,
+            ..Args::default()
+        };
+        let desc = setup::load_scene(None, None).unwrap();
+        let mut warnings = Vec::new();
+        let lighting = setup::lighting(&args.lighting, &desc, args.faces, &mut warnings).unwrap();
+        let layout = Layout::new(LayoutParams::new(args.faces)).unwrap();
+        let r = Renderer::new(&args, desc, layout, lighting).unwrap();
+        let render = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| r.render(&AtomicUsize::new(0), &Counters::default()))
+                .unwrap()
+        };
+        let (one, n1) = render(1);
+        let (three, n3) = render(3);
+        let (again, _) = render(3);
+        assert!(n1 > 100, "the image must shade something: {n1} points");
+        assert_eq!(n1, n3);
+        let bits = |img: &[[f32; 4]]| {
+            img.iter()
+                .flatten()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&one), bits(&three));
+        assert_eq!(bits(&three), bits(&again));
+        // Not a blank image: lit and shadowed pixels differ.
+        let lum: Vec<f32> = one.iter().map(|p| p[0] + p[1] + p[2]).collect();
+        let (lo, hi) = lum
+            .iter()
+            .fold((f32::MAX, 0f32), |(a, b), &v| (a.min(v), b.max(v)));
+        assert!(hi > 2.0 * lo + 0.05, "{lo} .. {hi}");
     }
 
     #[test]

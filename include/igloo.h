@@ -4,14 +4,26 @@
  * Around a shading point the hemisphere (two opposite hemispheres for a point on a strand) is
  * cut into faces of equal solid angle, the igloo. igloo_visibility and igloo_scene_visibility
  * return each face's visibility in [0, 1] and, on request, each face's world direction; a shader
- * integrates them against its lighting with no shadow rays.
+ * integrates them against its lighting with no shadow rays. igloo_shade does that integral for
+ * you: an IglooLighting (environment, area and distant lights) and an IglooMaterial (Lambert,
+ * Kajiya-Kay or a physically based hair fiber) turn the visibility into RGB radiance.
  *
  * Conventions
  * - Frames: every point, normal, direction and vertex is in the caller's world frame; the
  *   library has no preferred up axis. Faces are ordered ring by ring from the top (the normal)
  *   down to the horizon; a strand point's second hemisphere (around -normal) follows its first.
+ *   A point's frame is turned about its normal by an angle hashed from the point and the
+ *   options' seed (unless IGLOO_FIXED_FRAME): igloo_shade must get the same point, axis and
+ *   options as the visibility call, so that its faces are the same faces.
+ * - Directions: a normal or strand tangent, a light's normal or direction and a view direction
+ *   are unit vectors (length within 1e-3 of 1), never normalised for you; `view` and
+ *   `direction_toward_light` point away from the shading point.
  * - Units: lengths in world units; `width` is a diameter; solid angles in steradians, each face
  *   2*pi / face_count; opacity is the fraction of light one crossing of a strand blocks.
+ *   Radiance is linear RGB in the caller's units (a distant light's is irradiance); igloo_shade
+ *   returns radiance in the same units.
+ * - Environment maps are lat-long in OpenEXR's convention (UsdLux's DomeLight too): row 0 at
+ *   the top, toward +Y; the centre column toward +Z (longitude 0); u = 0.25 toward +X.
  * - Status: every function that can fail returns IglooStatus. Outputs are written only on
  *   IGLOO_OK; on failure igloo_last_error_message() (thread-local) says why in words.
  * - Arrays are a pointer and a size_t count; a NULL pointer with count 0 is an empty array. A
@@ -20,14 +32,11 @@
  *   igloo_<object>_free (NULL is a no-op). Input arrays are copied or only read during the
  *   call; the library keeps no pointer to caller memory.
  * - Thread safety: a `const T *` argument is only read, and may be used by any number of
- *   threads at once (layouts and scenes are immutable once built); a `T *` argument may not.
- *   Every function may be called from any thread; results never depend on the thread.
+ *   threads at once (layouts and scenes are immutable once built; a lighting once it is
+ *   shared); a `T *` argument may not. Every function may be called from any thread; results
+ *   never depend on the thread.
  * - Panics: an internal bug is caught at the boundary and returned as IGLOO_ERROR_PANIC; it
  *   never unwinds into, or aborts, the host.
- *
- * Planned, not yet in this header: lighting (igloo_lighting_*: constant/AO, sky gradient,
- * environment map, area lights) and igloo_shade (face visibility + lighting + material ->
- * RGB), which wait for lights and shading in the core library.
  */
 
 #ifndef IGLOO_H
@@ -50,6 +59,17 @@
  * The most faces per hemisphere a layout accepts.
  */
 #define IGLOO_MAX_FACES 65536
+
+/**
+ * The most lights (area and distant together) one lighting holds. Every area light is
+ * projected onto the igloo at every shaded point, so the cost of `igloo_shade` grows with it.
+ */
+#define IGLOO_MAX_LIGHTS 65536
+
+/**
+ * The most texels (`width * height`) of an environment map: a 16384 x 8192 lat-long map.
+ */
+#define IGLOO_MAX_ENVIRONMENT_TEXELS 134217728
 
 /**
  * Flag: the shading point lies on a strand. Its igloo is two hemispheres, around `+normal`
@@ -109,6 +129,28 @@
 #define IGLOO_MESH_TWO_SIDED 1
 
 /**
+ * Material kind: a Lambert (perfectly diffuse) surface of albedo `color`, for surface points.
+ */
+#define IGLOO_MATERIAL_LAMBERT 1
+
+/**
+ * Material kind: Kajiya-Kay hair (Kajiya & Kay 1989), for strand points: a diffuse term
+ * `color * sin(w_i, tangent) / pi^2` (white hair under a white environment of radiance 1 is
+ * exactly 1) plus a specular lobe `specular * cos^exponent` around the mirror cone,
+ * normalised to integrate to `specular` at normal incidence.
+ */
+#define IGLOO_MATERIAL_KAJIYA_KAY 2
+
+/**
+ * Material kind: the physically based hair fiber (d'Eon et al. 2011, Chiang et al. 2016, as
+ * pbrt-v4's HairBxDF), for strand points: lobes R, TT, TRT and the residual, with the fiber's
+ * absorption fitted to the reflectance `color`, longitudinal roughness `beta_m`, azimuthal
+ * roughness `beta_n`, scale tilt `alpha` and index of refraction `eta`; averaged over the
+ * fiber's width. Energy-conserving: without absorption it scatters all the light it receives.
+ */
+#define IGLOO_MATERIAL_FIBER 3
+
+/**
  * What a fallible call did. Every function that can fail returns one of these; its outputs
  * are written only when it returns `IGLOO_OK`, and otherwise `igloo_last_error_message()`
  * says what went wrong in words. More codes may be added; treat any non-zero value as failure.
@@ -150,6 +192,31 @@ typedef enum IglooStatus {
 typedef struct IglooLayout IglooLayout;
 
 /**
+ * The light arriving at shading points: one environment (light from infinitely far away in
+ * every direction: black, constant, a sky gradient or a lat-long map) plus any number of area
+ * lights (rectangles, disks, spheres) and distant lights (suns). `igloo_shade` integrates it
+ * over each igloo face exactly (area lights are clipped to the faces like occluding polygons)
+ * or, for a map, prefiltered to the faces' size; visibility comes from the caller's
+ * `igloo_visibility` / `igloo_scene_visibility` values, so lights cast no shadows of their own
+ * and need no shadow rays.
+ *
+ * Radiance units are the caller's: a result of `igloo_shade` is in the units of the radiance
+ * given here (a distant light's `intensity` is irradiance, radiance times steradians). Colours
+ * are linear RGB.
+ *
+ * Each area light replaces the environment behind it, face by face. Area lights do not hide
+ * one another: where two overlap as seen from a shaded point, both add their light, and the
+ * environment behind a face is taken away at most once (never below zero).
+ *
+ * Opaque. Create with `igloo_lighting_new`, fill with `igloo_lighting_set_*` and
+ * `igloo_lighting_add_*`, release with `igloo_lighting_free`. The setters take a non-const
+ * pointer: build the lighting on one thread, then share it. Once any thread shades with it
+ * (a `const IglooLighting *`), it is immutable: changing it while another thread uses it is
+ * the caller's bug (a data race).
+ */
+typedef struct IglooLighting IglooLighting;
+
+/**
  * A prepared scene: strands and opaque triangles held once, with bounding volume hierarchies
  * and far-field clusters, answering per-point queries with `igloo_scene_visibility`.
  *
@@ -157,6 +224,26 @@ typedef struct IglooLayout IglooLayout;
  * built: a `const IglooScene *` may be used by any number of threads at once.
  */
 typedef struct IglooScene IglooScene;
+
+/**
+ * A point or direction in world space: three floats, 12 bytes, no padding. Any right-handed
+ * or left-handed world frame works, as long as points, normals and segments share it;
+ * directions returned by the library are in the same frame.
+ */
+typedef struct IglooVec3 {
+  /**
+   * x coordinate.
+   */
+  float x;
+  /**
+   * y coordinate.
+   */
+  float y;
+  /**
+   * z coordinate.
+   */
+  float z;
+} IglooVec3;
 
 /**
  * Options of a visibility query. Fill one with `igloo_visibility_options_default`, then change
@@ -228,26 +315,6 @@ typedef struct IglooVisibilityOptions {
 } IglooVisibilityOptions;
 
 /**
- * A point or direction in world space: three floats, 12 bytes, no padding. Any right-handed
- * or left-handed world frame works, as long as points, normals and segments share it;
- * directions returned by the library are in the same frame.
- */
-typedef struct IglooVec3 {
-  /**
-   * x coordinate.
-   */
-  float x;
-  /**
-   * y coordinate.
-   */
-  float y;
-  /**
-   * z coordinate.
-   */
-  float z;
-} IglooVec3;
-
-/**
  * Strands as flat arrays: strand `i` is the polyline through the next `vertex_counts[i]`
  * points of `points` (strands are laid end to end, in order; strand ids are these indices).
  * A view: the library copies what it needs during `igloo_scene_new` and keeps no pointer.
@@ -315,6 +382,60 @@ typedef struct IglooMesh {
    */
   uint32_t flags;
 } IglooMesh;
+
+/**
+ * What a shaded point is made of. Fill one with `igloo_material_default`, then change the
+ * fields you need.
+ *
+ * `size` must be `sizeof(IglooMaterial)` as your header declares it: later versions add
+ * fields only at the end, and a library reading an older, smaller struct uses defaults for
+ * the fields the caller does not have. A `size` this library does not know is
+ * `IGLOO_ERROR_INVALID_ARGUMENT`.
+ *
+ * Every field is checked, whether or not `kind` uses it (the defaults are valid for every
+ * kind): NaN or a value out of range anywhere is `IGLOO_ERROR_INVALID_ARGUMENT`.
+ */
+typedef struct IglooMaterial {
+  /**
+   * `sizeof(IglooMaterial)`.
+   */
+  uint32_t size;
+  /**
+   * `IGLOO_MATERIAL_LAMBERT`, `IGLOO_MATERIAL_KAJIYA_KAY` or `IGLOO_MATERIAL_FIBER`.
+   */
+  uint32_t kind;
+  /**
+   * Linear RGB, finite and >= 0: the Lambert albedo, the Kajiya-Kay diffuse colour, or the
+   * fiber's reflectance (in [0, 1]; clamped to [1e-4, 0.9999] and turned into an absorption
+   * coefficient by Chiang et al.'s fit). Default {1, 1, 1}.
+   */
+  struct IglooVec3 color;
+  /**
+   * Kajiya-Kay specular colour, linear RGB, finite and >= 0. Default {0, 0, 0} (no
+   * highlight).
+   */
+  struct IglooVec3 specular;
+  /**
+   * Kajiya-Kay specular exponent, in [0, 10000]. Default 40.
+   */
+  float exponent;
+  /**
+   * Fiber longitudinal roughness, in (0, 1]. Default 0.3.
+   */
+  float beta_m;
+  /**
+   * Fiber azimuthal roughness, in (0, 1]. Default 0.3.
+   */
+  float beta_n;
+  /**
+   * Fiber scale tilt, radians, |alpha| < 0.5. Default 0.0349066 (2 degrees, human hair).
+   */
+  float alpha;
+  /**
+   * Fiber index of refraction, in (1, 4). Default 1.55 (keratin).
+   */
+  float eta;
+} IglooMaterial;
 
 /**
  * One straight piece of a strand: a thin cylinder from `p0` to `p1` (world space), with round
@@ -397,6 +518,224 @@ uint32_t igloo_layout_face_count(const struct IglooLayout *layout);
  * `layout` must be NULL or a layout from `igloo_layout_new` not yet freed.
  */
 void igloo_layout_free(struct IglooLayout *layout);
+
+/**
+ * Creates an empty lighting: a black environment and no lights (`igloo_shade` then returns
+ * black). On `IGLOO_OK`, `*out_lighting` receives a new lighting that the caller owns and
+ * releases with `igloo_lighting_free`; on failure it is left untouched.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` if `out_lighting` is NULL, `IGLOO_ERROR_PANIC` on an
+ * internal bug. Thread-safe.
+ *
+ * # Safety
+ * `out_lighting` must be NULL or point to writable storage for one pointer.
+ */
+enum IglooStatus igloo_lighting_new(struct IglooLighting **out_lighting);
+
+/**
+ * Releases a lighting. NULL is a no-op. No other thread may be using it, and it must not be
+ * used again.
+ *
+ * # Safety
+ * `lighting` must be NULL or a lighting from `igloo_lighting_new` not yet freed.
+ */
+void igloo_lighting_free(struct IglooLighting *lighting);
+
+/**
+ * Number of lights in `lighting`: area lights plus distant lights (the environment is not
+ * counted); 0 when `lighting` is NULL. Thread-safe.
+ *
+ * # Safety
+ * `lighting` must be NULL or live.
+ */
+size_t igloo_lighting_light_count(const struct IglooLighting *lighting);
+
+/**
+ * Sets the environment to the same `radiance` from every direction (linear RGB, each channel
+ * finite and >= 0), replacing any environment set before. Radiance 1 with a white Lambert
+ * material is ambient occlusion. Area and distant lights are kept.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (a NaN,
+ * infinite or negative channel; the lighting is then unchanged), `IGLOO_ERROR_PANIC`.
+ * Not thread-safe: no other thread may use `lighting` during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using.
+ */
+enum IglooStatus igloo_lighting_set_constant(struct IglooLighting *lighting,
+                                             struct IglooVec3 radiance);
+
+/**
+ * Sets the environment to a sky gradient linear in `cos` of the angle from `up`: radiance
+ * `top` straight up, `bottom` straight down, their mean at the horizon (`L(w) = (top + bottom)
+ * / 2 + (top - bottom) / 2 * dot(w, up)`), integrated over each face exactly. Replaces any
+ * environment set before; area and distant lights are kept.
+ *
+ * - `top`, `bottom`: linear RGB radiance, finite, >= 0.
+ * - `up`: world-space unit vector (length within 1e-3 of 1; it is not normalised for you).
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (NaN,
+ * infinite or negative radiance, a non-unit `up`; the lighting is then unchanged),
+ * `IGLOO_ERROR_PANIC`. Not thread-safe: no other thread may use `lighting` during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using.
+ */
+enum IglooStatus igloo_lighting_set_sky(struct IglooLighting *lighting,
+                                        struct IglooVec3 top,
+                                        struct IglooVec3 bottom,
+                                        struct IglooVec3 up);
+
+/**
+ * Sets the environment to a lat-long (equirectangular) map, replacing any environment set
+ * before; area and distant lights are kept. The map is copied and prepared here, once: its
+ * hottest texels (a sun) become directional lights of their exact power, and the rest is
+ * prefiltered with a cone of one face's solid angle for a layout of `faces_per_hemisphere`
+ * faces, so that `igloo_shade` reads one mean per face without aliasing. Preparing takes time
+ * (up to a second for a 4096 x 2048 map): do it once, not per frame. A map larger than the
+ * faces need is first box-filtered down to that resolution (any size works).
+ *
+ * - `width`, `height`: texels, each >= 1, `width * height` at most
+ *   `IGLOO_MAX_ENVIRONMENT_TEXELS`. A lat-long map is usually `width = 2 * height`.
+ * - `rgb`: `rgb_len = width * height * 3` floats, linear RGB radiance, row by row from the top
+ *   row (row 0) down, each row from `u = 0` to `u = 1`: texel `(x, y)` is
+ *   `rgb[3 * (y * width + x) + channel]`. Every value finite and >= 0.
+ * - The convention (OpenEXR's lat-long, which UsdLux's DomeLight follows), in map space: the
+ *   top row looks toward +Y and the bottom row toward -Y; the centre column (`u = 0.5`) is
+ *   longitude 0, toward +Z; `u = 0.25` is toward +X, `u = 0.75` toward -X, and the left and
+ *   right edges toward -Z. Texel centres are at `u = (x + 0.5) / width`,
+ *   `v = (y + 0.5) / height`.
+ * - `to_world`: 9 floats, a 3x3 rotation in column-major order (the columns are the world
+ *   directions of map space's +X, +Y and +Z), taking map-space directions to world space;
+ *   NULL is the identity (map +Y is world +Y). For a Z-up world whose map should have its top
+ *   row toward +Z: `{1,0,0, 0,0,1, 0,-1,0}`. It must be orthonormal (within 1e-3) with
+ *   determinant +1: no scale, shear or mirror.
+ * - `faces_per_hemisphere`: the face count of the layout you will shade with (1 to
+ *   `IGLOO_MAX_FACES`). Another layout still works, but is filtered for this face count:
+ *   too blurry for a finer layout, aliased for a coarser one.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` for a NULL `lighting`, or a NULL `rgb` with `rgb_len`
+ * above 0; `IGLOO_ERROR_INVALID_ARGUMENT` for a zero or too large size, `rgb_len` other than
+ * `width * height * 3` (`SIZE_MAX` included), a NaN, infinite or negative texel, a
+ * `to_world` that is not a rotation, or `faces_per_hemisphere` out of range (the lighting is
+ * then unchanged); `IGLOO_ERROR_PANIC`. Not thread-safe: no other thread may use `lighting`
+ * during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using; `rgb` NULL or
+ * `rgb_len` readable floats; `to_world` NULL or 9 readable floats.
+ */
+enum IglooStatus igloo_lighting_set_environment_map(struct IglooLighting *lighting,
+                                                    uint32_t width,
+                                                    uint32_t height,
+                                                    const float *rgb,
+                                                    size_t rgb_len,
+                                                    const float *to_world,
+                                                    uint32_t faces_per_hemisphere);
+
+/**
+ * Adds a rectangle (more generally a parallelogram) light: the area `center ± half_u ±
+ * half_v`, emitting uniform radiance `color * intensity` from its front side only, toward
+ * `normal`; a point behind its plane gets nothing from it. It also hides the environment
+ * behind it.
+ *
+ * - `center`: world space. `half_u`, `half_v`: half of each edge (a 1 x 1 square has
+ *   `|half_u| = |half_v| = 0.5`), world units, not parallel; a rectangle when perpendicular.
+ *   Coordinates finite and at most 1e9 in magnitude.
+ * - `normal`: unit (length within 1e-3 of 1; not normalised for you) and perpendicular to the
+ *   light's plane (`|dot(normal, normalize(cross(half_u, half_v)))| > 0.999`); its sign picks
+ *   the emitting side.
+ * - `color`: linear RGB, finite, >= 0. `intensity`: finite, >= 0, a scale on `color`; the
+ *   product is radiance, in the caller's units, and must be finite.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (NaN or
+ * infinite values, parallel or zero edges, a normal not unit or not perpendicular, negative
+ * colour or intensity, or `IGLOO_MAX_LIGHTS` lights already; the lighting is then unchanged),
+ * `IGLOO_ERROR_PANIC`. Not thread-safe: no other thread may use `lighting` during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using.
+ */
+enum IglooStatus igloo_lighting_add_rect(struct IglooLighting *lighting,
+                                         struct IglooVec3 center,
+                                         struct IglooVec3 half_u,
+                                         struct IglooVec3 half_v,
+                                         struct IglooVec3 normal,
+                                         struct IglooVec3 color,
+                                         float intensity);
+
+/**
+ * Adds a disk light of `radius` around `center`, in the plane perpendicular to `normal`,
+ * emitting uniform radiance `color * intensity` from its front side only, toward `normal`.
+ * (igloo projects it as a regular 12-gon of the disk's area: the solid angle it covers is
+ * within about 0.5% of the disk's.)
+ *
+ * - `center`: world space, finite, at most 1e9 in magnitude. `radius`: world units, > 0,
+ *   at most 1e9.
+ * - `normal`: unit (length within 1e-3 of 1; not normalised for you).
+ * - `color`, `intensity`: as for `igloo_lighting_add_rect`.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (NaN or
+ * infinite values, a radius not > 0, a non-unit normal, negative colour or intensity, or
+ * `IGLOO_MAX_LIGHTS` lights already; the lighting is then unchanged), `IGLOO_ERROR_PANIC`.
+ * Not thread-safe: no other thread may use `lighting` during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using.
+ */
+enum IglooStatus igloo_lighting_add_disk(struct IglooLighting *lighting,
+                                         struct IglooVec3 center,
+                                         struct IglooVec3 normal,
+                                         float radius,
+                                         struct IglooVec3 color,
+                                         float intensity);
+
+/**
+ * Adds a sphere light of `radius` around `center`, emitting uniform radiance `color *
+ * intensity` outward everywhere. A point inside the sphere gets nothing from it.
+ *
+ * - `center`: world space, finite, at most 1e9 in magnitude. `radius`: world units, > 0,
+ *   at most 1e9.
+ * - `color`, `intensity`: as for `igloo_lighting_add_rect`.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (NaN or
+ * infinite values, a radius not > 0, negative colour or intensity, or `IGLOO_MAX_LIGHTS`
+ * lights already; the lighting is then unchanged), `IGLOO_ERROR_PANIC`. Not thread-safe: no
+ * other thread may use `lighting` during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using.
+ */
+enum IglooStatus igloo_lighting_add_sphere(struct IglooLighting *lighting,
+                                           struct IglooVec3 center,
+                                           float radius,
+                                           struct IglooVec3 color,
+                                           float intensity);
+
+/**
+ * Adds a distant light (a sun: a light at infinity of negligible angular size). Its whole
+ * irradiance lands in the one igloo face that contains `direction_toward_light`, so it is lit
+ * or shadowed by that face's visibility; a surface point whose horizon it is below gets
+ * nothing from it.
+ *
+ * - `direction_toward_light`: world-space unit vector from the scene toward the light (length
+ *   within 1e-3 of 1; not normalised for you).
+ * - `color`: linear RGB, finite, >= 0. `intensity`: finite, >= 0. The product is the
+ *   irradiance on a plane facing the light (radiance times steradians), in the caller's
+ *   units, and must be finite.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (NaN or
+ * infinite values, a non-unit direction, negative colour or intensity, or `IGLOO_MAX_LIGHTS`
+ * lights already; the lighting is then unchanged), `IGLOO_ERROR_PANIC`. Not thread-safe: no
+ * other thread may use `lighting` during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using.
+ */
+enum IglooStatus igloo_lighting_add_distant(struct IglooLighting *lighting,
+                                            struct IglooVec3 direction_toward_light,
+                                            struct IglooVec3 color,
+                                            float intensity);
 
 /**
  * Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
@@ -513,6 +852,80 @@ size_t igloo_scene_triangle_count(const struct IglooScene *scene);
  * `scene` must be NULL or a scene from `igloo_scene_new` not yet freed.
  */
 void igloo_scene_free(struct IglooScene *scene);
+
+/**
+ * Writes the defaults of material `kind` to `*out`: `size = sizeof(IglooMaterial)`, `kind`,
+ * and the same values for every kind, white and energy-neutral: `color = {1, 1, 1}`,
+ * `specular = {0, 0, 0}`, `exponent = 40`, `beta_m = 0.3`, `beta_n = 0.3`, `alpha = 2
+ * degrees` (0.0349 rad), `eta = 1.55`. Under constant radiance 1 with nothing in the way a
+ * default Lambert or Kajiya-Kay material shades to exactly 1 (ambient occlusion) and a default
+ * fiber to about 1. Set `color` (and for Kajiya-Kay `specular`) for a look.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` if `out` is NULL, `IGLOO_ERROR_INVALID_ARGUMENT` for an
+ * unknown `kind` (`*out` is then untouched), `IGLOO_ERROR_PANIC`. Thread-safe.
+ *
+ * # Safety
+ * `out` must be NULL or point to writable storage for one `IglooMaterial`.
+ */
+enum IglooStatus igloo_material_default(uint32_t kind,
+                                        struct IglooMaterial *out);
+
+/**
+ * The radiance leaving a shading point toward the eye, from its per-face visibility, the
+ * lighting and a material: `L_o = sum over faces f of V_f * L_f * (integral over f of the
+ * material's scattering function times its cosine)`, with `V_f` the caller's visibility,
+ * `L_f` the mean radiance the lighting sends through face `f`, and the face integral exact
+ * where it is cheap (Lambert's cosine, Kajiya-Kay's diffuse sine) and taken at the face's
+ * centre direction otherwise. No rays are traced: shadows are what `visibility` says.
+ *
+ * - `layout`: the layout the visibility was computed with.
+ * - `point`, `axis`, `options`: exactly the values given to the `igloo_visibility` or
+ *   `igloo_scene_visibility` call that produced `visibility`. `axis` is the unit surface
+ *   normal, or with `IGLOO_STRAND_POINT` in `options->flags` the unit strand tangent (length
+ *   within 1e-3 of 1). The flag fixes the number of faces; `options->seed` and
+ *   `IGLOO_FIXED_FRAME` fix the point's frame (by default turned about `axis` by an angle
+ *   hashed from `point` and the seed), so that face `i` here is face `i` of the visibility
+ *   call. Other options do not matter here. NULL options are the defaults.
+ * - `visibility`: `visibility_len` values in [0, 1], in layout order, exactly
+ *   `face_count` for a surface point or `2 * face_count` for a strand point.
+ * - `material`: what the point is made of (see `IglooMaterial`). Lambert is meant for surface
+ *   points, Kajiya-Kay and the fiber for strand points; other pairings are computed as
+ *   written (the axis standing for the normal or the tangent) but rarely mean anything.
+ * - `view`: world-space unit vector from the point toward the eye (the reverse of the camera
+ *   ray), length within 1e-3 of 1. Checked for every material, though Lambert ignores it.
+ * - `*out_radiance`: on `IGLOO_OK`, the outgoing radiance, linear RGB, in the units of the
+ *   lighting's radiance; finite. Written only on success.
+ *
+ * Lights: a surface point receives nothing from below its horizon; a rectangle or disk only
+ * lights points on its emitting side; an area light replaces the environment behind it.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` for a NULL `layout`, `lighting`, `material` or
+ * `out_radiance`, or a NULL `visibility` with `visibility_len` above 0;
+ * `IGLOO_ERROR_INVALID_ARGUMENT` for NaN or infinite coordinates, a non-unit `axis` or
+ * `view`, bad options, a bad material, a `visibility_len` other than the point's face count
+ * (`SIZE_MAX` included), a visibility outside [0, 1], or a result that is not finite (radiance
+ * so large that the sum overflows); `IGLOO_ERROR_PANIC` on an internal bug.
+ *
+ * Thread-safe: any number of threads may shade at once with the same layout and lighting
+ * (which must not change meanwhile). The result depends only on the arguments, bit for bit,
+ * not on the thread or on earlier calls. Each thread keeps a few recently used materials
+ * prepared and its buffers allocated between calls.
+ *
+ * # Safety
+ * `layout` and `lighting` must be NULL or live; `options` NULL or a readable options struct
+ * of its `size`; `visibility` NULL or `visibility_len` readable floats; `material` NULL or a
+ * readable `IglooMaterial` of its `size`; `out_radiance` NULL or writable.
+ */
+enum IglooStatus igloo_shade(const struct IglooLayout *layout,
+                             const struct IglooLighting *lighting,
+                             struct IglooVec3 point,
+                             struct IglooVec3 axis,
+                             const struct IglooVisibilityOptions *options,
+                             const float *visibility,
+                             size_t visibility_len,
+                             const struct IglooMaterial *material,
+                             struct IglooVec3 view,
+                             struct IglooVec3 *out_radiance);
 
 /**
  * Per-face visibility at one shading point, from the segments given (brute force: every

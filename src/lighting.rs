@@ -223,11 +223,12 @@ impl Lighting {
         let faces = layout.faces();
         self.environment_into(layout, &frame, hemispheres, out);
         // An area light hides the environment behind it: each face's covered fraction trades
-        // the face's mean environment radiance for the light's.
-        let environment: Vec<Vec3> = if self.area.is_empty() {
-            Vec::new()
+        // the face's mean environment radiance for the light's, until none is left (lights in
+        // front of each other both add; a face's environment is hidden at most once).
+        let (environment, mut open): (Vec<Vec3>, Vec<f32>) = if self.area.is_empty() {
+            (Vec::new(), Vec::new())
         } else {
-            out.to_vec()
+            (out.to_vec(), vec![1.0; n])
         };
         for light in &self.area {
             emitter_triangles(&light.emitter, point.position, &mut |tri| {
@@ -237,8 +238,10 @@ impl Lighting {
                     if let Some(poly) = clip_polygon_above(t) {
                         polygon_coverage(layout, &poly, &mut |face, omega| {
                             let i = h * f + face;
-                            out[i] += (light.radiance - environment[i])
-                                * (omega / faces[face].solid_angle);
+                            let c = omega / faces[face].solid_angle;
+                            let hidden = c.min(open[i]);
+                            open[i] -= hidden;
+                            out[i] += light.radiance * c - environment[i] * hidden;
                         });
                     }
                 }
@@ -490,8 +493,12 @@ impl EnvironmentMap {
         if faces_per_hemisphere == 0 {
             return Err(Error::invalid("environment map: zero faces per hemisphere"));
         }
-        let det = to_world.determinant();
-        if !(to_world.is_finite() && (det - 1.0).abs() < 1e-3) {
+        let gram = to_world.transpose() * to_world;
+        let orthonormal = (gram - Mat3::IDENTITY)
+            .to_cols_array()
+            .iter()
+            .all(|e| e.abs() < 1e-3);
+        if !(to_world.is_finite() && orthonormal && to_world.determinant() > 0.0) {
             return Err(Error::invalid(
                 "environment map: to_world must be a rotation",
             ));
@@ -513,12 +520,9 @@ impl EnvironmentMap {
         let alpha = cos_alpha.acos();
         // Working resolution: no finer than the cone needs (and no finer than given).
         let want_width = ((TAU / alpha) * TEXELS_PER_CONE_RADIUS) as usize;
-        while base.width >= 2 * want_width.max(16)
-            && base.height >= 2
-            && base.width % 2 == 0
-            && base.height % 2 == 0
-        {
-            base = base.halved();
+        let want_width = want_width.max(16);
+        if base.width > 2 * want_width {
+            base = base.resampled(want_width, (want_width / 2).max(1));
         }
         let power = base.power();
         let raw = base.clone();
@@ -679,23 +683,28 @@ impl LatLong {
             .sum()
     }
 
-    /// Half the resolution, averaging 2x2 texels by solid angle.
-    fn halved(&self) -> LatLong {
-        let (w, h) = (self.width / 2, self.height / 2);
-        let mut texels = Vec::with_capacity(w * h);
-        for y in 0..h {
-            let (o0, o1) = (self.row_solid_angle(2 * y), self.row_solid_angle(2 * y + 1));
-            for x in 0..w {
-                let t = |xx: usize, yy: usize| self.texels[yy * self.width + xx];
-                let s = (t(2 * x, 2 * y) + t(2 * x + 1, 2 * y)) * o0
-                    + (t(2 * x, 2 * y + 1) + t(2 * x + 1, 2 * y + 1)) * o1;
-                texels.push(s / (2.0 * (o0 + o1)));
+    /// A coarser map of `width x height`: each texel the solid-angle-weighted mean of the
+    /// texels whose centres fall in it (any sizes; a box filter).
+    fn resampled(&self, width: usize, height: usize) -> LatLong {
+        let mut sum = vec![Vec3::ZERO; width * height];
+        let mut weight = vec![0f32; width * height];
+        for y in 0..self.height {
+            let omega = self.row_solid_angle(y);
+            let ty = y * height / self.height;
+            for x in 0..self.width {
+                let i = ty * width + x * width / self.width;
+                sum[i] += self.texels[y * self.width + x] * omega;
+                weight[i] += omega;
             }
         }
         LatLong {
-            width: w,
-            height: h,
-            texels,
+            width,
+            height,
+            texels: sum
+                .iter()
+                .zip(&weight)
+                .map(|(&s, &w)| if w > 0.0 { s / w } else { Vec3::ZERO })
+                .collect(),
         }
     }
 
@@ -1011,6 +1020,67 @@ mod tests {
             ((by_faces - mc) / mc).abs().max_element() < 0.01,
             "{by_faces} vs {mc}"
         );
+    }
+
+    /// Lights in front of each other: the environment behind them is hidden once, never
+    /// driven negative.
+    #[test]
+    fn overlapping_lights_hide_the_environment_once() {
+        let layout = Layout::new(LayoutParams::new(256)).unwrap();
+        let black = AreaLight {
+            emitter: Emitter::Rect {
+                center: Vec3::new(0.0, 0.5, 0.0),
+                half_u: Vec3::new(2.0, 0.0, 0.0),
+                half_v: Vec3::new(0.0, 0.0, 2.0),
+                normal: Vec3::NEG_Y,
+            },
+            radiance: Vec3::ZERO,
+        };
+        let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
+        let mut out = vec![Vec3::ZERO; 256];
+        let one = Lighting {
+            area: vec![black],
+            environment: Environment::Constant(Vec3::ONE),
+            ..Default::default()
+        };
+        one.incident(&layout, p, &Options::default(), &mut out)
+            .unwrap();
+        let single = out.clone();
+        let three = Lighting {
+            area: vec![black; 3],
+            ..one
+        };
+        three
+            .incident(&layout, p, &Options::default(), &mut out)
+            .unwrap();
+        // Which parts of a face overlapping lights share is not known, so partly covered
+        // faces may lose more; but no face goes negative, and faces the lights cover
+        // entirely or not at all agree.
+        assert!(out.iter().all(|c| c.min_element() >= 0.0));
+        for (a, b) in out.iter().zip(&single) {
+            if b.x < 1e-6 || b.x == 1.0 {
+                assert!((a.x - b.x).abs() < 1e-6, "{a} vs {b}");
+            } else {
+                assert!(a.x <= b.x);
+            }
+        }
+    }
+
+    /// Odd-sized maps are resampled, not filtered at full size (which took seconds).
+    #[test]
+    fn odd_sized_maps_prepare_quickly() {
+        let (w, h) = (1001usize, 500usize);
+        let texels: Vec<Vec3> = (0..w * h)
+            .map(|i| Vec3::splat(1.0 + (i % 7) as f32 * 0.01))
+            .collect();
+        let t = std::time::Instant::now();
+        let map = EnvironmentMap::new(w, h, &texels, Mat3::IDENTITY, 16).unwrap();
+        assert!(t.elapsed().as_secs_f32() < 5.0, "{:?}", t.elapsed());
+        let mean = map.power().x / (4.0 * PI);
+        assert!((mean - 1.03).abs() < 0.01, "{mean}");
+        // A shear is not a rotation.
+        let shear = Mat3::from_cols(Vec3::X, Vec3::new(0.5, 1.0, 0.0), Vec3::Z);
+        assert!(EnvironmentMap::new(4, 2, &[Vec3::ONE; 8], shear, 16).is_err());
     }
 
     #[test]

@@ -83,4 +83,50 @@ mod tests {
         assert_eq!(super::atan2(0.0, -1.0), std::f32::consts::PI);
         assert_eq!(super::atan2(0.0, 0.0), 0.0);
     }
+
+    #[test]
+    fn ln_gamma_matches_known_values() {
+        let pi = std::f64::consts::PI;
+        for (x, want) in [
+            (5.0, 24f64.ln()),
+            (0.5, pi.sqrt().ln()),
+            (1.0, 0.0),
+            (0.1, 9.513_507_698_668_732f64.ln()),
+            (100.5, 361.435_540_467_777_5),
+        ] {
+            let got = super::ln_gamma(x);
+            assert!(
+                (got - want).abs() < 1e-10 * (1.0 + want.abs()),
+                "ln Γ({x}) = {got}, want {want}"
+            );
+        }
+    }
+}
+
+/// `ln Γ(x)` for `x > 0` (Lanczos, g = 7, nine terms; relative error ~1e-15).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: f64 = 7.0;
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection: Γ(x) Γ(1 - x) = π / sin(π x).
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let t = x + G + 0.5;
+    let sum = C[1..]
+        .iter()
+        .enumerate()
+        .fold(C[0], |acc, (i, c)| acc + c / (x + i as f64 + 1.0));
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + sum.ln()
 }

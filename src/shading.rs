@@ -89,14 +89,14 @@ pub enum Prepared<'a> {
     /// Lambert or Kajiya-Kay: evaluated directly.
     Direct(&'a Material, Vec3, Vec3),
     /// The fiber's per-point table.
-    Fiber(FiberTable),
+    Fiber(Box<FiberTable>),
 }
 
 impl Material {
     /// Prepare [`Prepared::eval`] for a point of igloo axis `axis` seen from `wo`.
     pub fn prepare(&self, axis: Vec3, wo: Vec3) -> Prepared<'_> {
         match self {
-            Material::Fiber(f) => Prepared::Fiber(f.prepare(axis, wo)),
+            Material::Fiber(f) => Prepared::Fiber(Box::new(f.prepare(axis, wo))),
             m => Prepared::Direct(m, axis, wo),
         }
     }
@@ -149,17 +149,11 @@ impl KajiyaKay {
                 "Kajiya-Kay: colours must be finite and non-negative, the exponent in [0, 10000]",
             ));
         }
-        // ∫_{-π/2}^{π/2} cos^(p+1) θ dθ by the midpoint rule (smooth, so 2048 steps are plenty).
-        let n = 2048;
-        let integral: f64 = (0..n)
-            .map(|k| {
-                let t = -std::f64::consts::FRAC_PI_2
-                    + std::f64::consts::PI * (k as f64 + 0.5) / n as f64;
-                t.cos().powf(exponent as f64 + 1.0)
-            })
-            .sum::<f64>()
-            * std::f64::consts::PI
-            / n as f64;
+        // ∫_{-π/2}^{π/2} cos^n θ dθ = √π Γ((n+1)/2) / Γ(n/2 + 1), n = p + 1.
+        let n = exponent as f64 + 1.0;
+        let integral = (std::f64::consts::PI.sqrt().ln() + crate::math::ln_gamma(0.5 * (n + 1.0))
+            - crate::math::ln_gamma(0.5 * n + 1.0))
+        .exp();
         Ok(KajiyaKay {
             diffuse,
             specular,
@@ -190,7 +184,7 @@ const PHI_BINS: usize = 48;
 /// Fiber offsets `h` averaged per shading point (Gauss-Legendre nodes on `[0, 1]`, mirrored).
 const GAUSS_H: [(f32, f32); 4] = [
     (0.069_431_84, 0.173_927_42),
-    (0.330_009_48, 0.326_072_58),
+    (0.330_009_5, 0.326_072_58),
     (0.669_990_5, 0.326_072_58),
     (0.930_568_16, 0.173_927_42),
 ];
@@ -283,6 +277,9 @@ impl Fiber {
         let cos_t = (1.0 - sin_t * sin_t).max(1e-6).sqrt();
         let etap = (self.eta * self.eta - sin_o * sin_o).sqrt() / cos_o.max(1e-6);
         let mut az = [[Vec3::ZERO; PHI_BINS + 1]; 3];
+        // The logistic trimmed to [-π, π]: its normalisation, once.
+        let cdf = |x: f32| 1.0 / (1.0 + (-x / s).exp());
+        let norm = 1.0 / (cdf(PI) - cdf(-PI));
         let mut residual = Vec3::ZERO;
         for &(x, w) in &GAUSS_H {
             for h in [-x, x] {
@@ -297,7 +294,7 @@ impl Fiber {
                     let phi_p = 2.0 * p as f32 * gamma_t - 2.0 * gamma_o + p as f32 * PI;
                     for (k, slot) in lobe.iter_mut().enumerate() {
                         let phi = PI * k as f32 / PHI_BINS as f32;
-                        *slot += a[p] * (w * trimmed_logistic(wrap_pi(phi - phi_p), s));
+                        *slot += a[p] * (w * norm * logistic(wrap_pi(phi - phi_p), s));
                     }
                 }
                 residual += a[3] * w;
@@ -324,7 +321,7 @@ impl Fiber {
                 tilt(c4a, s4a, 1.0),
                 (sin_o, cos_o),
             ],
-            v: self.variances(),
+            m: self.variances().map(Longitudinal::new),
             az,
             residual: residual / TAU,
         }
@@ -338,7 +335,7 @@ pub struct FiberTable {
     wo_perp: Vec3,
     /// `(sin θ_o, cos θ_o)` shifted for each lobe (R, TT, TRT, residual).
     shifted: [(f32, f32); 4],
-    v: [f32; 4],
+    m: [Longitudinal; 4],
     /// `Σ_h w_h A_p(h) N_p(φ; h)` at `|φ| = π k / PHI_BINS`, lobes R, TT, TRT.
     az: [[Vec3; PHI_BINS + 1]; 3],
     /// `Σ_h w_h A_3(h) / 2π`.
@@ -365,10 +362,10 @@ impl FiberTable {
         for p in 0..3 {
             let n = self.az[p][k] * (1.0 - f) + self.az[p][k + 1] * f;
             let (so, co) = self.shifted[p];
-            out += n * longitudinal(cos_i, co, sin_i, so, self.v[p]);
+            out += n * self.m[p].eval(cos_i, co, sin_i, so);
         }
         let (so, co) = self.shifted[3];
-        out + self.residual * longitudinal(cos_i, co, sin_i, so, self.v[3])
+        out + self.residual * self.m[3].eval(cos_i, co, sin_i, so)
     }
 }
 
@@ -396,14 +393,36 @@ fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
     0.5 * (r_parl * r_parl + r_perp * r_perp)
 }
 
-/// The longitudinal scattering `M_p` (d'Eon et al. 2011), with the log form for small `v`.
-fn longitudinal(cos_i: f32, cos_o: f32, sin_i: f32, sin_o: f32, v: f32) -> f32 {
-    let a = cos_i * cos_o / v;
-    let b = sin_i * sin_o / v;
-    if v <= 0.1 {
-        (log_i0(a) - b - 1.0 / v + std::f32::consts::LN_2 + (1.0 / (2.0 * v)).ln()).exp()
-    } else {
-        (-b).exp() * i0(a) / ((1.0 / v).sinh() * 2.0 * v)
+/// The longitudinal scattering `M_p` (d'Eon et al. 2011) of variance `v`, its constants
+/// computed once; the log form for small `v`.
+#[derive(Clone, Copy, Debug)]
+struct Longitudinal {
+    inv_v: f32,
+    /// `-1/v + ln 2 + ln(1/(2v))` (log form) or `1 / (2 v sinh(1/v))`.
+    constant: f32,
+}
+
+impl Longitudinal {
+    fn new(v: f32) -> Longitudinal {
+        let constant = if v <= 0.1 {
+            -1.0 / v + std::f32::consts::LN_2 + (1.0 / (2.0 * v)).ln()
+        } else {
+            1.0 / ((1.0 / v).sinh() * 2.0 * v)
+        };
+        Longitudinal {
+            inv_v: 1.0 / v,
+            constant,
+        }
+    }
+
+    fn eval(&self, cos_i: f32, cos_o: f32, sin_i: f32, sin_o: f32) -> f32 {
+        let a = cos_i * cos_o * self.inv_v;
+        let b = sin_i * sin_o * self.inv_v;
+        if self.inv_v >= 10.0 {
+            (log_i0(a) - b + self.constant).exp()
+        } else {
+            (-b).exp() * i0(a) * self.constant
+        }
     }
 }
 
@@ -427,14 +446,10 @@ fn log_i0(x: f32) -> f32 {
     }
 }
 
-/// The logistic distribution trimmed to `[-π, π]`.
-fn trimmed_logistic(x: f32, s: f32) -> f32 {
-    let logistic = |x: f32| {
-        let e = (-x.abs() / s).exp();
-        e / (s * (1.0 + e) * (1.0 + e))
-    };
-    let cdf = |x: f32| 1.0 / (1.0 + (-x / s).exp());
-    logistic(x) / (cdf(PI) - cdf(-PI))
+/// The logistic density of scale `s` (trimmed to `[-π, π]` by the caller's normalisation).
+fn logistic(x: f32, s: f32) -> f32 {
+    let e = (-x.abs() / s).exp();
+    e / (s * (1.0 + e) * (1.0 + e))
 }
 
 /// An angle wrapped into `[-π, π]`.

@@ -1,7 +1,7 @@
 //! The C side of the ABI, built and run from `cargo test`: the header compiles alone as C99
 //! and C++11 and survives double inclusion; `tests/c/harness.c` passes, plainly and under
 //! AddressSanitizer + UndefinedBehaviorSanitizer (LeakSanitizer included); the README's quick
-//! start and the AO host in `examples/c_host/` build and run.
+//! start, the AO host and the shading host in `examples/c_host/` build and run.
 //!
 //! The library is built by a nested `cargo build --release -p igloo-ffi` into its own target
 //! directory, `target/c-harness` (the outer `cargo test` holds the lock on `target/release`),
@@ -257,4 +257,54 @@ fn c_host_renders_an_ao_image() {
         .collect();
     let (lo, hi) = (grey.iter().min().unwrap(), grey.iter().max().unwrap());
     assert!(hi - lo > 150, "the image has no contrast ({lo}..{hi})");
+}
+
+/// `examples/c_host/shade.c`: the same hair ball lit by a sky and a rectangular softbox through
+/// `igloo_scene_visibility` + `igloo_shade`, with the fiber and with Kajiya-Kay hair.
+#[test]
+fn c_host_renders_a_shaded_image() {
+    let exe = build_c(
+        &[workspace().join("examples/c_host/shade.c")],
+        "shade",
+        &["-O2"],
+    );
+    let (w, h) = (40usize, 30usize);
+    for hair in ["fiber", "kajiya-kay"] {
+        let ppm = out_dir().join(format!("shade-{hair}.ppm"));
+        let _ = std::fs::remove_file(&ppm);
+        let out = run(Command::new(&exe)
+            .args([&w.to_string(), &h.to_string()])
+            .arg(&ppm)
+            .arg(hair));
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains("igloo_shade calls"), "{stdout}");
+        let bytes = std::fs::read(&ppm).expect("shade wrote no PPM");
+        let header = format!("P6\n{w} {h}\n255\n");
+        assert!(bytes.starts_with(header.as_bytes()), "bad PPM header");
+        let pixels = &bytes[header.len()..];
+        assert_eq!(pixels.len(), w * h * 3, "PPM size");
+        // Not one value, nor a few: backdrop, lit and shadowed ground, skin and hair.
+        let grey: Vec<u32> = pixels
+            .chunks(3)
+            .map(|p| p.iter().map(|&c| c as u32).sum())
+            .collect();
+        let (lo, hi) = (grey.iter().min().unwrap(), grey.iter().max().unwrap());
+        assert!(
+            hi - lo > 150,
+            "{hair}: the image has no contrast ({lo}..{hi})"
+        );
+        let mut distinct = grey.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert!(
+            distinct.len() > 50,
+            "{hair}: only {} grey levels",
+            distinct.len()
+        );
+        // Colour comes through: the warm skin and hair are redder than they are blue somewhere.
+        assert!(
+            pixels.chunks(3).any(|p| p[0] as i32 > p[2] as i32 + 20),
+            "{hair}: no warm pixel"
+        );
+    }
 }

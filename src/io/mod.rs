@@ -75,7 +75,7 @@ impl SceneDescription {
         }
         if !self.strand_colors.is_empty() && other.strand_colors.is_empty() {
             self.strand_colors
-                .extend(std::iter::repeat_n(Vec3::ONE, other.strands.points.len()));
+                .extend(std::iter::repeat(Vec3::ONE).take(other.strands.points.len()));
         } else {
             self.strand_colors.extend(other.strand_colors);
         }

@@ -3,9 +3,9 @@
  * For each pointer argument NULL, each count 0 and SIZE_MAX, and NaN/Inf in every float
  * input, the call must return its documented status, leave a message in
  * igloo_last_error_message() (and "" after a success), and leave every output untouched.
- * Results must make sense (nothing around -> visibility 1; a segment in front darkens a face),
- * and 16 threads sharing one layout and one scene must get exactly the single-threaded
- * results. Prints "N passed, M failed" last and exits non-zero on any failure.
+ * Results must make sense (nothing around -> visibility 1; a segment in front darkens a face;
+ * igloo_shade agrees with analytic lighting integrals), and 16 threads sharing one layout, one
+ * scene and one lighting must get exactly the single-threaded results. Prints "N passed, M failed" last and exits non-zero on any failure.
  *
  * C99; built by ffi/tests/c_harness.rs with -Wall -Wextra -Werror -pedantic, once plainly and
  * once with -fsanitize=address,undefined. */
@@ -1164,6 +1164,916 @@ static void test_scene_density(void) {
     igloo_scene_free(s);
 }
 
+/* ---- lighting, materials and igloo_shade ------------------------------------------------ */
+
+static IglooVec3 out_rgb; /* igloo_shade's output, filled with the sentinel before a call */
+
+static void fill_rgb(void) { out_rgb = vec3(SENTINEL, SENTINEL, SENTINEL); }
+
+static int rgb_untouched(void) {
+    return out_rgb.x == SENTINEL && out_rgb.y == SENTINEL && out_rgb.z == SENTINEL;
+}
+
+static int close_to(float got, double want, double tol) {
+    return fabs((double)got - want) <= tol * (fabs(want) > 1.0 ? fabs(want) : 1.0);
+}
+
+static float all_visible[2 * MAX_OUT];
+static float half_visible[2 * MAX_OUT];
+
+static void fill_visibility(void) {
+    size_t i;
+    for (i = 0; i < 2 * MAX_OUT; i++) {
+        all_visible[i] = 1.0f;
+        half_visible[i] = 0.5f;
+    }
+}
+
+static IglooMaterial material(uint32_t kind) {
+    IglooMaterial m;
+    memset(&m, 0xCD, sizeof m);
+    if (igloo_material_default(kind, &m) != IGLOO_OK) {
+        failed++;
+        fprintf(stderr, "FAIL: igloo_material_default(%u)\n", kind);
+    }
+    return m;
+}
+
+static IglooVisibilityOptions strand_options(void) {
+    IglooVisibilityOptions o;
+    igloo_visibility_options_default(&o);
+    o.flags = IGLOO_STRAND_POINT;
+    return o;
+}
+
+/* A lighting of one constant environment. */
+static IglooLighting *constant_lighting(float radiance) {
+    IglooLighting *l = NULL;
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_set_constant(l, vec3(radiance, radiance, radiance)), IGLOO_OK);
+    return l;
+}
+
+/* Shades a surface point (origin, normal +z) or a strand point (origin, tangent +x) with all
+ * faces visible; returns the red channel, or NAN on failure. */
+static float shade_simple(const IglooLayout *layout, const IglooLighting *l, uint32_t kind,
+                          int strand, const float *vis) {
+    IglooMaterial m = material(kind);
+    IglooVisibilityOptions o = strand_options();
+    uint32_t faces = igloo_layout_face_count(layout);
+    IglooVec3 out = vec3(NAN, NAN, NAN);
+    m.specular = vec3(0, 0, 0);
+    if (igloo_shade(layout, l, vec3(0, 0, 0), strand ? vec3(1, 0, 0) : vec3(0, 0, 1),
+                    strand ? &o : NULL, vis, strand ? 2 * (size_t)faces : faces, &m,
+                    strand ? vec3(0, 1, 0) : vec3(0, 0, 1), &out) != IGLOO_OK) {
+        fprintf(stderr, "shade_simple: %s\n", igloo_last_error_message());
+        return NAN;
+    }
+    return out.x;
+}
+
+static void test_material_default(void) {
+    const uint32_t kinds[3] = {IGLOO_MATERIAL_LAMBERT, IGLOO_MATERIAL_KAJIYA_KAY,
+                               IGLOO_MATERIAL_FIBER};
+    const uint32_t bad_kinds[4] = {0, 4, 0x80000001u, UINT32_MAX};
+    IglooMaterial m, untouched;
+    size_t i;
+    for (i = 0; i < 3; i++) {
+        memset(&m, 0xCD, sizeof m);
+        EXPECT(igloo_material_default(kinds[i], &m), IGLOO_OK);
+        CHECK(m.size == sizeof(IglooMaterial) && m.kind == kinds[i]);
+        CHECK(m.color.x == 1.0f && m.color.y == 1.0f && m.color.z == 1.0f);
+        CHECK(m.specular.x == 0.0f && m.specular.y == 0.0f && m.specular.z == 0.0f);
+        CHECK(m.exponent == 40.0f && m.beta_m == 0.3f && m.beta_n == 0.3f);
+        CHECK(fabsf(m.alpha - 0.0349066f) < 1e-6f && m.eta == 1.55f);
+        EXPECT(igloo_material_default(kinds[i], NULL), IGLOO_ERROR_NULL_POINTER);
+    }
+    for (i = 0; i < 4; i++) {
+        memset(&m, 0xCD, sizeof m);
+        memset(&untouched, 0xCD, sizeof untouched);
+        EXPECT(igloo_material_default(bad_kinds[i], &m), IGLOO_ERROR_INVALID_ARGUMENT);
+        CHECK(memcmp(&m, &untouched, sizeof m) == 0);
+        CHECK(strstr(igloo_last_error_message(), "kind") != NULL);
+    }
+}
+
+/* The reference point of test_lighting_errors: a lighting's state, seen through igloo_shade
+ * at a surface point and a strand point (bit patterns compared). */
+static void lighting_signature(const IglooLighting *l, IglooVec3 sig[2]) {
+    IglooMaterial lam = material(IGLOO_MATERIAL_LAMBERT), kk = material(IGLOO_MATERIAL_KAJIYA_KAY);
+    IglooVisibilityOptions o = strand_options();
+    kk.specular = vec3(0.5f, 0.5f, 0.5f);
+    sig[0] = sig[1] = vec3(NAN, NAN, NAN);
+    EXPECT(igloo_shade(layout64, l, vec3(0.1f, 0.2f, 0.0f), vec3(0, 0, 1), NULL, all_visible, F,
+                       &lam, vec3(0, 0, 1), &sig[0]),
+           IGLOO_OK);
+    EXPECT(igloo_shade(layout64, l, vec3(0.1f, 0.2f, 0.0f), vec3(0.6f, 0.0f, 0.8f), &o,
+                       all_visible, 2 * F, &kk, vec3(0, 1, 0), &sig[1]),
+           IGLOO_OK);
+}
+
+static void test_lighting_errors(void) {
+    static double sentinel_storage;
+    IglooLighting *const sentinel = (IglooLighting *)(void *)&sentinel_storage;
+    IglooLighting *l = sentinel, *many = NULL;
+    IglooVec3 before[2], after[2];
+    const IglooVec3 o3 = vec3(0, 0, 2), z = vec3(0, 0, 1), down = vec3(0, 0, -1),
+                    white = vec3(1, 1, 1), hu = vec3(0.5f, 0, 0), hv = vec3(0, 0.5f, 0);
+    float rgb[4 * 2 * 3];
+    float rot[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    size_t count, i;
+    int b, c;
+
+    EXPECT(igloo_lighting_new(NULL), IGLOO_ERROR_NULL_POINTER);
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    CHECK(l != sentinel && l != NULL);
+    CHECK(igloo_lighting_light_count(l) == 0);
+    CHECK(igloo_lighting_light_count(NULL) == 0);
+    igloo_lighting_free(NULL); /* a no-op */
+
+    /* A new lighting is black. */
+    {
+        IglooVec3 sig[2];
+        lighting_signature(l, sig);
+        CHECK(sig[0].x == 0.0f && sig[0].y == 0.0f && sig[1].z == 0.0f);
+    }
+
+    /* Something of every kind, so that a failed call has something to leave unchanged. */
+    EXPECT(igloo_lighting_set_sky(l, vec3(1.0f, 0.9f, 0.8f), vec3(0.1f, 0.1f, 0.1f), z),
+           IGLOO_OK);
+    EXPECT(igloo_lighting_add_rect(l, o3, hu, hv, down, white, 3.0f), IGLOO_OK);
+    EXPECT(igloo_lighting_add_disk(l, vec3(1, 0, 2), down, 0.3f, white, 2.0f), IGLOO_OK);
+    EXPECT(igloo_lighting_add_sphere(l, vec3(-1, 0, 1), 0.25f, vec3(1, 0.5f, 0.2f), 4.0f),
+           IGLOO_OK);
+    EXPECT(igloo_lighting_add_distant(l, vec3(0.6f, 0, 0.8f), white, 2.0f), IGLOO_OK);
+    CHECK(igloo_lighting_light_count(l) == 4);
+    lighting_signature(l, before);
+    CHECK(before[0].x > 0.0f && before[1].x > 0.0f);
+    count = igloo_lighting_light_count(l);
+
+#define LIGHT_FAILS(call, want)                                                                 \
+    do {                                                                                        \
+        EXPECT(call, want);                                                                     \
+        CHECK(igloo_lighting_light_count(l) == count);                                          \
+    } while (0)
+
+    /* NULL lighting, for every setter. */
+    LIGHT_FAILS(igloo_lighting_set_constant(NULL, white), IGLOO_ERROR_NULL_POINTER);
+    LIGHT_FAILS(igloo_lighting_set_sky(NULL, white, white, z), IGLOO_ERROR_NULL_POINTER);
+    for (i = 0; i < 8 * 3; i++) rgb[i] = 0.5f;
+    LIGHT_FAILS(igloo_lighting_set_environment_map(NULL, 4, 2, rgb, 24, NULL, F),
+                IGLOO_ERROR_NULL_POINTER);
+    LIGHT_FAILS(igloo_lighting_add_rect(NULL, o3, hu, hv, down, white, 1.0f),
+                IGLOO_ERROR_NULL_POINTER);
+    LIGHT_FAILS(igloo_lighting_add_disk(NULL, o3, down, 1.0f, white, 1.0f),
+                IGLOO_ERROR_NULL_POINTER);
+    LIGHT_FAILS(igloo_lighting_add_sphere(NULL, o3, 1.0f, white, 1.0f), IGLOO_ERROR_NULL_POINTER);
+    LIGHT_FAILS(igloo_lighting_add_distant(NULL, z, white, 1.0f), IGLOO_ERROR_NULL_POINTER);
+
+    /* NaN and infinities in every float input of every setter. */
+    for (b = 0; b < 3; b++) {
+        const float x = bad_floats[b];
+        for (c = 0; c < 3; c++) {
+#define WITH(v, value) (c == 0 ? vec3(value, (v).y, (v).z) : c == 1 ? vec3((v).x, value, (v).z) \
+                                                                    : vec3((v).x, (v).y, value))
+            LIGHT_FAILS(igloo_lighting_set_constant(l, WITH(white, x)),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_set_sky(l, WITH(white, x), white, z),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_set_sky(l, white, WITH(white, x), z),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_set_sky(l, white, white, WITH(z, x)),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_rect(l, WITH(o3, x), hu, hv, down, white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_rect(l, o3, WITH(hu, x), hv, down, white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, WITH(hv, x), down, white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, WITH(down, x), white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, down, WITH(white, x), 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_disk(l, WITH(o3, x), down, 1.0f, white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_disk(l, o3, WITH(down, x), 1.0f, white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_disk(l, o3, down, 1.0f, WITH(white, x), 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_sphere(l, WITH(o3, x), 1.0f, white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_sphere(l, o3, 1.0f, WITH(white, x), 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_distant(l, WITH(z, x), white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_distant(l, z, WITH(white, x), 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+#undef WITH
+        }
+        LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, down, white, x),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_add_disk(l, o3, down, x, white, 1.0f),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_add_disk(l, o3, down, 1.0f, white, x),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_add_sphere(l, o3, x, white, 1.0f), IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_add_sphere(l, o3, 1.0f, white, x), IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_add_distant(l, z, white, x), IGLOO_ERROR_INVALID_ARGUMENT);
+        /* ... and in the environment map's texels (each channel) and rotation (each entry). */
+        for (c = 0; c < 3; c++) {
+            for (i = 0; i < 24; i++) rgb[i] = 0.5f;
+            rgb[3 * 5 + c] = x;
+            LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, NULL, F),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            CHECK(strstr(igloo_last_error_message(), "texel (1, 1)") != NULL);
+        }
+        for (i = 0; i < 24; i++) rgb[i] = 0.5f;
+        for (c = 0; c < 9; c++) {
+            float bad_rot[9];
+            memcpy(bad_rot, rot, sizeof rot);
+            bad_rot[c] = x;
+            LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, bad_rot, F),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+    }
+
+    /* Finite values out of range. */
+    LIGHT_FAILS(igloo_lighting_set_constant(l, vec3(1, -0.1f, 1)), IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_sky(l, white, white, vec3(0, 0, 0)),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_sky(l, white, white, vec3(0, 0, 2)),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_sky(l, vec3(-1, 1, 1), white, z), IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, vec3(0, 0, 0), hv, down, white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* no area */
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, vec3(1.0f, 0, 0), down, white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* parallel edges */
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, vec3(0, 0, -2), white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* not unit */
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, vec3(0.6f, 0, -0.8f), white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* not perpendicular */
+    CHECK(strstr(igloo_last_error_message(), "perpendicular") != NULL);
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, down, vec3(1, 1, -1), 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, down, white, -1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, hu, hv, down, vec3(1e30f, 1, 1), 1e30f),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* the radiance overflows */
+    LIGHT_FAILS(igloo_lighting_add_rect(l, vec3(2e9f, 0, 0), hu, hv, down, white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* beyond the coordinate limit */
+    LIGHT_FAILS(igloo_lighting_add_rect(l, o3, vec3(2e9f, 0, 0), hv, down, white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    {
+        const float radii[4] = {0.0f, -0.0f, -1.0f, 2e9f};
+        for (i = 0; i < 4; i++) {
+            LIGHT_FAILS(igloo_lighting_add_disk(l, o3, down, radii[i], white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            LIGHT_FAILS(igloo_lighting_add_sphere(l, o3, radii[i], white, 1.0f),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+    }
+    LIGHT_FAILS(igloo_lighting_add_disk(l, o3, vec3(0, 0, 0), 1.0f, white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_disk(l, o3, vec3(0, 0.5f, 0), 1.0f, white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_disk(l, o3, down, 1.0f, white, -2.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_sphere(l, o3, 1.0f, vec3(0, -1, 0), 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_distant(l, vec3(0, 0, 0), white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_distant(l, vec3(1, 1, 0), white, 1.0f),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_add_distant(l, z, white, -0.5f), IGLOO_ERROR_INVALID_ARGUMENT);
+
+    /* The environment map: sizes, counts (0 and SIZE_MAX), pointers, rotation, face count. */
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, NULL, 24, NULL, F),
+                IGLOO_ERROR_NULL_POINTER);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, NULL, 0, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 0, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 23, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(strstr(igloo_last_error_message(), "24") != NULL); /* says how many it needs */
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 25, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, SIZE_MAX, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, NULL, SIZE_MAX, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 0, 2, rgb, 0, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 0, rgb, 0, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, UINT32_MAX, UINT32_MAX, rgb, SIZE_MAX,
+                                                   NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 16384, 8193, rgb, 3u * 16384u * 8193u,
+                                                   NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* one row over IGLOO_MAX_ENVIRONMENT_TEXELS */
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, NULL, 0),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, NULL, IGLOO_MAX_FACES + 1),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, NULL, UINT32_MAX),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    rgb[7] = -0.25f;
+    LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, NULL, F),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    rgb[7] = 0.5f;
+    {
+        const float shear[9] = {1, 0, 0, 0.5f, 1, 0, 0, 0, 1};  /* determinant 1, not a rotation */
+        const float mirror[9] = {-1, 0, 0, 0, 1, 0, 0, 0, 1};
+        const float scaled[9] = {2, 0, 0, 0, 2, 0, 0, 0, 2};
+        const float zero[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+        LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, shear, F),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, mirror, F),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, scaled, F),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        LIGHT_FAILS(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, zero, F),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+    }
+#undef LIGHT_FAILS
+
+    /* None of the failures changed the lighting. */
+    lighting_signature(l, after);
+    CHECK(memcmp(before, after, sizeof before) == 0);
+
+    /* Valid extremes: zero intensity and black colours, the largest sizes, a 1 x 1 map. */
+    EXPECT(igloo_lighting_add_rect(l, o3, hu, hv, down, white, 0.0f), IGLOO_OK);
+    EXPECT(igloo_lighting_add_sphere(l, vec3(0, 0, 5e8f), 1e9f, vec3(0, 0, 0), 1.0f), IGLOO_OK);
+    EXPECT(igloo_lighting_add_disk(l, o3, z, 1e9f, white, 0.0f), IGLOO_OK);
+    EXPECT(igloo_lighting_add_distant(l, down, vec3(0, 0, 0), 0.0f), IGLOO_OK);
+    CHECK(igloo_lighting_light_count(l) == count + 4);
+    EXPECT(igloo_lighting_set_environment_map(l, 1, 1, rgb, 3, NULL, 1), IGLOO_OK);
+    EXPECT(igloo_lighting_set_environment_map(l, 4, 2, rgb, 24, rot, IGLOO_MAX_FACES), IGLOO_OK);
+    EXPECT(igloo_lighting_set_constant(l, vec3(0, 0, 0)), IGLOO_OK);
+    igloo_lighting_free(l);
+
+    /* IGLOO_MAX_LIGHTS lights fit; one more is refused, of either kind. */
+    EXPECT(igloo_lighting_new(&many), IGLOO_OK);
+    {
+        int bad = 0;
+        for (i = 0; i < IGLOO_MAX_LIGHTS; i++) {
+            bad += igloo_lighting_add_distant(many, z, white, 1.0f) != IGLOO_OK;
+        }
+        CHECK(bad == 0);
+    }
+    CHECK(igloo_lighting_light_count(many) == IGLOO_MAX_LIGHTS);
+    EXPECT(igloo_lighting_add_distant(many, z, white, 1.0f), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_lighting_add_sphere(many, o3, 1.0f, white, 1.0f), IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(igloo_lighting_light_count(many) == IGLOO_MAX_LIGHTS);
+    igloo_lighting_free(many);
+}
+
+static void test_shade_errors(void) {
+    IglooLighting *l = constant_lighting(1.0f);
+    IglooMaterial m = material(IGLOO_MATERIAL_KAJIYA_KAY), bad;
+    IglooVisibilityOptions so = strand_options(), o;
+    const IglooVec3 p = vec3(0, 0, 0), t = vec3(1, 0, 0), view = vec3(0, 1, 0);
+    float vis[2 * F];
+    size_t i;
+    int b, c;
+    for (i = 0; i < 2 * F; i++) vis[i] = 0.75f;
+
+#define SHADE_FAILS(call, want)                                                                 \
+    do {                                                                                        \
+        fill_rgb();                                                                             \
+        EXPECT(call, want);                                                                     \
+        CHECK(rgb_untouched());                                                                 \
+    } while (0)
+
+    /* The call that the failures below vary: it succeeds. */
+    fill_rgb();
+    EXPECT(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &m, view, &out_rgb), IGLOO_OK);
+    CHECK(close_to(out_rgb.x, 0.75, 1e-3) && out_rgb.x == out_rgb.y && out_rgb.y == out_rgb.z);
+
+    /* NULL pointers. */
+    SHADE_FAILS(igloo_shade(NULL, l, p, t, &so, vis, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_NULL_POINTER);
+    CHECK(strstr(igloo_last_error_message(), "layout") != NULL);
+    SHADE_FAILS(igloo_shade(layout64, NULL, p, t, &so, vis, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_NULL_POINTER);
+    CHECK(strstr(igloo_last_error_message(), "lighting") != NULL);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, NULL, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_NULL_POINTER);
+    CHECK(strstr(igloo_last_error_message(), "visibility") != NULL);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, NULL, view, &out_rgb),
+                IGLOO_ERROR_NULL_POINTER);
+    CHECK(strstr(igloo_last_error_message(), "material") != NULL);
+    EXPECT(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &m, view, NULL),
+           IGLOO_ERROR_NULL_POINTER);
+    CHECK(strstr(igloo_last_error_message(), "out_radiance") != NULL);
+    /* NULL options are the defaults: a surface point, F values. */
+    fill_rgb();
+    EXPECT(igloo_shade(layout64, l, p, t, NULL, vis, F, &m, view, &out_rgb), IGLOO_OK);
+    CHECK(!rgb_untouched());
+
+    /* Counts: 0, SIZE_MAX, and every length but the point's face count. */
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, NULL, 0, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 0, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, SIZE_MAX, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, NULL, SIZE_MAX, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F - 1, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, F, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* a strand point has two hemispheres */
+    CHECK(strstr(igloo_last_error_message(), "128") != NULL);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, NULL, vis, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT); /* a surface point has one */
+    CHECK(strstr(igloo_last_error_message(), "IGLOO_STRAND_POINT") != NULL);
+
+    /* NaN and infinities in every float input: point, axis, view, visibility, material,
+     * options. */
+    for (b = 0; b < 3; b++) {
+        const float x = bad_floats[b];
+        for (c = 0; c < 3; c++) {
+            IglooVec3 bp = p, bt = t, bv = view;
+            *(c == 0 ? &bp.x : c == 1 ? &bp.y : &bp.z) = x;
+            *(c == 0 ? &bt.x : c == 1 ? &bt.y : &bt.z) = x;
+            *(c == 0 ? &bv.x : c == 1 ? &bv.y : &bv.z) = x;
+            SHADE_FAILS(igloo_shade(layout64, l, bp, t, &so, vis, 2 * F, &m, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            SHADE_FAILS(igloo_shade(layout64, l, p, bt, &so, vis, 2 * F, &m, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &m, bv, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+        for (c = 0; c < 3; c++) {
+            float bvis[2 * F];
+            memcpy(bvis, vis, sizeof bvis);
+            bvis[c == 0 ? 0 : c == 1 ? F : 2 * F - 1] = x;
+            SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, bvis, 2 * F, &m, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+        for (c = 0; c < 11; c++) {
+            float *fields[11];
+            uint32_t kind;
+            bad = m;
+            fields[0] = &bad.color.x;
+            fields[1] = &bad.color.y;
+            fields[2] = &bad.color.z;
+            fields[3] = &bad.specular.x;
+            fields[4] = &bad.specular.y;
+            fields[5] = &bad.specular.z;
+            fields[6] = &bad.exponent;
+            fields[7] = &bad.beta_m;
+            fields[8] = &bad.beta_n;
+            fields[9] = &bad.alpha;
+            fields[10] = &bad.eta;
+            *fields[c] = x;
+            /* Checked whatever the kind, used or not. */
+            for (kind = IGLOO_MATERIAL_LAMBERT; kind <= IGLOO_MATERIAL_FIBER; kind++) {
+                bad.kind = kind;
+                SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &bad, view,
+                                        &out_rgb),
+                            IGLOO_ERROR_INVALID_ARGUMENT);
+            }
+        }
+        for (c = 0; c < OPTION_FLOATS; c++) {
+            o = options_with(c, x);
+            o.flags = IGLOO_STRAND_POINT;
+            if (c == 3 && b == 1) {
+                continue; /* max_distance = +INFINITY is valid */
+            }
+            SHADE_FAILS(igloo_shade(layout64, l, p, t, &o, vis, 2 * F, &m, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+    }
+
+    /* Finite values out of range. */
+    SHADE_FAILS(igloo_shade(layout64, l, p, vec3(0, 0, 0), &so, vis, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, vec3(2, 0, 0), &so, vis, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &m, vec3(0, 0, 0), &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &m, vec3(0, 1.01f, 0), &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(strstr(igloo_last_error_message(), "view") != NULL);
+    {
+        const float bad_vis[4] = {-0.01f, 1.01f, -1e30f, 1e30f};
+        for (i = 0; i < 4; i++) {
+            float bvis[2 * F];
+            memcpy(bvis, vis, sizeof bvis);
+            bvis[F + 3] = bad_vis[i];
+            SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, bvis, 2 * F, &m, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            CHECK(strstr(igloo_last_error_message(), "visibility[67]") != NULL);
+        }
+    }
+    {
+        /* field, value: each out of its documented range. */
+        const float ranges[14][2] = {
+            {0, -0.1f}, {3, -1.0f},  {6, -1.0f},  {6, 10001.0f}, {7, 0.0f},   {7, 1.01f},
+            {8, -0.3f}, {8, 2.0f},   {9, 0.5f},   {9, -0.6f},    {10, 1.0f},  {10, 4.0f},
+            {10, 0.5f}, {0, -1e30f},
+        };
+        for (i = 0; i < 14; i++) {
+            float *fields[11];
+            bad = m;
+            fields[0] = &bad.color.x;
+            fields[1] = &bad.color.y;
+            fields[2] = &bad.color.z;
+            fields[3] = &bad.specular.x;
+            fields[4] = &bad.specular.y;
+            fields[5] = &bad.specular.z;
+            fields[6] = &bad.exponent;
+            fields[7] = &bad.beta_m;
+            fields[8] = &bad.beta_n;
+            fields[9] = &bad.alpha;
+            fields[10] = &bad.eta;
+            *fields[(int)ranges[i][0]] = ranges[i][1];
+            SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &bad, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+            CHECK(strstr(igloo_last_error_message(), "material->") != NULL);
+        }
+        /* A fiber's colour is a reflectance, at most 1; other kinds' colours are not bounded. */
+        bad = material(IGLOO_MATERIAL_FIBER);
+        bad.color.y = 1.5f;
+        SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &bad, view, &out_rgb),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        bad.kind = IGLOO_MATERIAL_KAJIYA_KAY;
+        fill_rgb();
+        EXPECT(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &bad, view, &out_rgb), IGLOO_OK);
+        CHECK(out_rgb.y > out_rgb.x);
+    }
+    /* The material's size and kind. */
+    {
+        const uint32_t sizes[5] = {0, 4, sizeof(IglooMaterial) - 4, sizeof(IglooMaterial) + 4,
+                                   UINT32_MAX};
+        const uint32_t kinds[3] = {0, 4, UINT32_MAX};
+        for (i = 0; i < 5; i++) {
+            bad = m;
+            bad.size = sizes[i];
+            SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &bad, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+        for (i = 0; i < 3; i++) {
+            bad = m;
+            bad.kind = kinds[i];
+            SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &bad, view, &out_rgb),
+                        IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+    }
+    /* The options' size and flags. */
+    o = so;
+    o.size = 0;
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &o, vis, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    o = so;
+    o.flags |= 1u << 20;
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &o, vis, 2 * F, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+
+    /* A result that overflows is an error, not an infinity. */
+    {
+        IglooLighting *hot = constant_lighting(3e38f);
+        bad = material(IGLOO_MATERIAL_LAMBERT);
+        bad.color = vec3(1e30f, 1e30f, 1e30f);
+        SHADE_FAILS(igloo_shade(layout64, hot, p, vec3(0, 0, 1), NULL, vis, F, &bad, view,
+                                &out_rgb),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        CHECK(strstr(igloo_last_error_message(), "finite") != NULL);
+        igloo_lighting_free(hot);
+    }
+
+    /* A failure leaves a message; the next success clears it. */
+    SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 3, &m, view, &out_rgb),
+                IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &m, view, &out_rgb), IGLOO_OK);
+    CHECK(igloo_last_error_message()[0] == '\0');
+#undef SHADE_FAILS
+    igloo_lighting_free(l);
+}
+
+/* The point form factor of an a x b rectangle in a parallel plane at distance c, with the
+ * point below one corner: (1/pi) times the cosine-weighted solid angle. */
+static double corner_form_factor(double a, double b, double c) {
+    double x = a / c, y = b / c, sx = sqrt(1.0 + x * x), sy = sqrt(1.0 + y * y);
+    return (x / sx * atan(y / sx) + y / sy * atan(x / sy)) / (2.0 * 3.14159265358979);
+}
+
+static void test_shade_values(void) {
+    IglooLayout *l256 = NULL;
+    IglooLighting *one = constant_lighting(1.0f), *l = NULL;
+    IglooMaterial lam = material(IGLOO_MATERIAL_LAMBERT);
+    IglooVisibilityOptions so = strand_options();
+    const IglooVec3 origin = vec3(0, 0, 0), z = vec3(0, 0, 1), down = vec3(0, 0, -1);
+    float full, half;
+    size_t i;
+    EXPECT(igloo_layout_new(256, 0, &l256), IGLOO_OK);
+
+    /* Constant radiance 1, white Lambert, nothing in the way: 1 (ambient occlusion). */
+    CHECK(close_to(shade_simple(layout64, one, IGLOO_MATERIAL_LAMBERT, 0, all_visible), 1.0,
+                   1e-3));
+    CHECK(close_to(shade_simple(l256, one, IGLOO_MATERIAL_LAMBERT, 0, all_visible), 1.0, 1e-3));
+    /* White Kajiya-Kay diffuse at a strand point: 1 too. */
+    CHECK(close_to(shade_simple(layout64, one, IGLOO_MATERIAL_KAJIYA_KAY, 1, all_visible), 1.0,
+                   1e-3));
+    CHECK(close_to(shade_simple(l256, one, IGLOO_MATERIAL_KAJIYA_KAY, 1, all_visible), 1.0,
+                   1e-3));
+    /* The default (nearly white) fiber conserves energy: about 1. */
+    CHECK(close_to(shade_simple(l256, one, IGLOO_MATERIAL_FIBER, 1, all_visible), 1.0, 0.05));
+    /* Half visibility halves the result, exactly, for every material. */
+    {
+        uint32_t kind;
+        for (kind = IGLOO_MATERIAL_LAMBERT; kind <= IGLOO_MATERIAL_FIBER; kind++) {
+            int strand = kind != IGLOO_MATERIAL_LAMBERT;
+            full = shade_simple(l256, one, kind, strand, all_visible);
+            half = shade_simple(l256, one, kind, strand, half_visible);
+            CHECK(full > 0.5f && half == 0.5f * full);
+        }
+    }
+
+    /* A unit square light at height 1 above a white Lambert point, facing it, radiance 2:
+     * the outgoing radiance is 2 times the form factor (four corner rectangles 0.5 x 0.5). */
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_add_rect(l, vec3(0, 0, 1), vec3(0.5f, 0, 0), vec3(0, 0.5f, 0), down,
+                                   vec3(1, 1, 1), 2.0f),
+           IGLOO_OK);
+    {
+        const double want = 2.0 * 4.0 * corner_form_factor(0.5, 0.5, 1.0);
+        float got64 = shade_simple(layout64, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible);
+        float got256 = shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible);
+        CHECK(close_to(got256, want, 5e-3));
+        CHECK(close_to(got64, want, 2e-2));
+        printf("rect light over a Lambert point: %.5f (F=64), %.5f (F=256), analytic %.5f\n",
+               got64, got256, want);
+        /* Half visibility halves it. */
+        half = shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, half_visible);
+        CHECK(half == 0.5f * got256);
+    }
+    /* Off-centre: the point below a corner of a 2 x 1 rectangle at height 0.5, its colour and
+     * intensity multiplied. */
+    igloo_lighting_free(l);
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_add_rect(l, vec3(1.0f, 0.5f, 0.5f), vec3(1.0f, 0, 0), vec3(0, 0.5f, 0),
+                                   down, vec3(0.5f, 1.0f, 0.25f), 4.0f),
+           IGLOO_OK);
+    {
+        const double ff = corner_form_factor(2.0, 1.0, 0.5);
+        IglooVec3 rgb;
+        EXPECT(igloo_shade(l256, l, origin, z, NULL, all_visible, 256, &lam, z, &rgb), IGLOO_OK);
+        CHECK(close_to(rgb.x, 2.0 * ff, 1e-2) && close_to(rgb.y, 4.0 * ff, 1e-2) &&
+              close_to(rgb.z, 1.0 * ff, 1e-2));
+        /* Behind the light (above its plane), and facing away from it: nothing. */
+        EXPECT(igloo_shade(l256, l, vec3(0, 0, 1), z, NULL, all_visible, 256, &lam, z, &rgb),
+               IGLOO_OK);
+        CHECK(rgb.x == 0.0f && rgb.y == 0.0f && rgb.z == 0.0f);
+        EXPECT(igloo_shade(l256, l, origin, down, NULL, all_visible, 256, &lam, down, &rgb),
+               IGLOO_OK);
+        CHECK(rgb.x == 0.0f && rgb.y == 0.0f && rgb.z == 0.0f);
+    }
+    igloo_lighting_free(l);
+
+    /* A sphere light of radius r at distance d straight above: radiance L sin^2(asin(r/d)). A
+     * disk of radius R at height h facing the point: L R^2 / (h^2 + R^2) (a 12-gon of the
+     * disk's area stands in for it: within 1%). */
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_add_sphere(l, vec3(0, 0, 3), 1.0f, vec3(1, 1, 1), 3.0f), IGLOO_OK);
+    CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible),
+                   3.0 / 9.0, 5e-3));
+    igloo_lighting_free(l);
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_add_disk(l, vec3(0, 0, 2), down, 1.0f, vec3(1, 1, 1), 5.0f), IGLOO_OK);
+    CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible), 5.0 / 5.0,
+                   1e-2));
+    /* A disk facing away lights nothing. */
+    EXPECT(igloo_lighting_add_disk(l, vec3(0, 0, 2), z, 1.0f, vec3(1, 1, 1), 100.0f), IGLOO_OK);
+    CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible), 1.0, 1e-2));
+    igloo_lighting_free(l);
+
+    /* A sun straight above: Lambert gives E / pi, less a little for the face's spread. Below
+     * the horizon it gives nothing; a strand point sees it from both sides. */
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_add_distant(l, z, vec3(1, 1, 1), 3.14159265f), IGLOO_OK);
+    CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible), 1.0, 1e-2));
+    igloo_lighting_free(l);
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_add_distant(l, down, vec3(1, 1, 1), 1.0f), IGLOO_OK);
+    CHECK(shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible) == 0.0f);
+    CHECK(shade_simple(l256, l, IGLOO_MATERIAL_KAJIYA_KAY, 1, all_visible) > 0.0f);
+    igloo_lighting_free(l);
+
+    /* A sky of top 3 and bottom 1 around the normal: Lambert gives 2 + (2/3) * 1. */
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_set_sky(l, vec3(3, 3, 3), vec3(1, 1, 1), z), IGLOO_OK);
+    CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible), 8.0 / 3.0,
+                   1e-2));
+    /* ... and a white Kajiya-Kay strand across it sees the mean, 2, from every side. */
+    CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_KAJIYA_KAY, 1, all_visible), 2.0, 1e-2));
+    igloo_lighting_free(l);
+
+    /* Environment maps: a constant map is the constant environment; a map bright in its top
+     * half lights a point facing map +Y (world +Y with NULL to_world, world +Z with the Z-up
+     * rotation); a bright column at u = 0.25 lights a point facing +X. */
+    {
+        enum { W = 64, H = 32 };
+        static float map[W * H * 3];
+        const float z_up[9] = {1, 0, 0, 0, 0, 1, 0, -1, 0};
+        IglooVec3 rgb_up, rgb_down;
+        int x, y, k;
+        for (i = 0; i < W * H * 3; i++) map[i] = 0.5f;
+        EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+        EXPECT(igloo_lighting_set_environment_map(l, W, H, map, W * H * 3, NULL, 256), IGLOO_OK);
+        CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_LAMBERT, 0, all_visible), 0.5,
+                       5e-3));
+        CHECK(close_to(shade_simple(l256, l, IGLOO_MATERIAL_KAJIYA_KAY, 1, all_visible), 0.5,
+                       5e-3));
+        for (y = 0; y < H; y++)
+            for (x = 0; x < W; x++)
+                for (k = 0; k < 3; k++) map[3 * (y * W + x) + k] = y < H / 2 ? 2.0f : 0.0f;
+        EXPECT(igloo_lighting_set_environment_map(l, W, H, map, W * H * 3, NULL, 256), IGLOO_OK);
+        EXPECT(igloo_shade(l256, l, origin, vec3(0, 1, 0), NULL, all_visible, 256, &lam,
+                           vec3(0, 1, 0), &rgb_up),
+               IGLOO_OK);
+        EXPECT(igloo_shade(l256, l, origin, vec3(0, -1, 0), NULL, all_visible, 256, &lam,
+                           vec3(0, -1, 0), &rgb_down),
+               IGLOO_OK);
+        CHECK(close_to(rgb_up.x, 2.0, 0.02) && rgb_down.x < 0.02f);
+        EXPECT(igloo_lighting_set_environment_map(l, W, H, map, W * H * 3, z_up, 256), IGLOO_OK);
+        EXPECT(igloo_shade(l256, l, origin, z, NULL, all_visible, 256, &lam, z, &rgb_up),
+               IGLOO_OK);
+        EXPECT(igloo_shade(l256, l, origin, down, NULL, all_visible, 256, &lam, down, &rgb_down),
+               IGLOO_OK);
+        CHECK(close_to(rgb_up.x, 2.0, 0.02) && rgb_down.x < 0.02f);
+        /* Longitude: +X at u = 0.25, -X at u = 0.75, +Z at u = 0.5. */
+        for (y = 0; y < H; y++)
+            for (x = 0; x < W; x++)
+                for (k = 0; k < 3; k++)
+                    map[3 * (y * W + x) + k] = (x >= W / 8 && x < 3 * W / 8) ? 1.0f : 0.0f;
+        EXPECT(igloo_lighting_set_environment_map(l, W, H, map, W * H * 3, NULL, 256), IGLOO_OK);
+        {
+            const IglooVec3 axes[4] = {{1, 0, 0}, {-1, 0, 0}, {0, 0, 1}, {0, 0, -1}};
+            float v[4];
+            for (k = 0; k < 4; k++) {
+                IglooVec3 rgb;
+                EXPECT(igloo_shade(l256, l, origin, axes[k], NULL, all_visible, 256, &lam,
+                                   axes[k], &rgb),
+                       IGLOO_OK);
+                v[k] = rgb.x;
+            }
+            CHECK(v[0] > 0.3f && v[1] < 0.01f && v[0] > 3.0f * v[2] && v[0] > 3.0f * v[3]);
+            CHECK(fabsf(v[2] - v[3]) < 0.01f);
+        }
+        igloo_lighting_free(l);
+    }
+
+    /* A sun seen by the fiber: a highlight that moves with the eye (the faces keep directions);
+     * Kajiya-Kay's specular adds to its diffuse. */
+    EXPECT(igloo_lighting_new(&l), IGLOO_OK);
+    EXPECT(igloo_lighting_add_distant(l, vec3(0, 0.6f, 0.8f), vec3(1, 1, 1), 1.0f), IGLOO_OK);
+    {
+        IglooMaterial fiber = material(IGLOO_MATERIAL_FIBER), kk = material(IGLOO_MATERIAL_KAJIYA_KAY);
+        IglooVec3 a, b, c2;
+        fiber.color = vec3(0.6f, 0.4f, 0.2f);
+        EXPECT(igloo_shade(l256, l, origin, vec3(1, 0, 0), &so, all_visible, 512, &fiber,
+                           vec3(0, 0.6f, 0.8f), &a),
+               IGLOO_OK);
+        EXPECT(igloo_shade(l256, l, origin, vec3(1, 0, 0), &so, all_visible, 512, &fiber,
+                           vec3(0.8f, 0.6f, 0), &b),
+               IGLOO_OK);
+        CHECK(a.x > 0.0f && b.x > 0.0f && a.x != b.x);
+        CHECK(a.x > a.y && a.y > a.z); /* the colour comes through */
+        kk.color = vec3(0.3f, 0.2f, 0.1f);
+        EXPECT(igloo_shade(l256, l, origin, vec3(1, 0, 0), &so, all_visible, 512, &kk,
+                           vec3(0, 0.6f, 0.8f), &a),
+               IGLOO_OK);
+        kk.specular = vec3(0.5f, 0.5f, 0.5f);
+        EXPECT(igloo_shade(l256, l, origin, vec3(1, 0, 0), &so, all_visible, 512, &kk,
+                           vec3(0, 0.6f, 0.8f), &c2),
+               IGLOO_OK);
+        CHECK(c2.x > a.x && c2.z > a.z);
+    }
+    igloo_lighting_free(l);
+
+    /* With real visibility: shading with the faces of igloo_scene_visibility at a strand point
+     * of the tuft. Shadowed is darker than unshadowed; the frame must be the one the
+     * visibility used (same point, axis and options), and a fixed frame is the same frame at
+     * every point. */
+    {
+        const IglooVec3 a = tuft_points[1], c2 = tuft_points[2];
+        IglooVec3 t = vec3(c2.x - a.x, c2.y - a.y, c2.z - a.z), lit, shadowed, again;
+        float n = sqrtf(dot3(t, t)), vis[2 * F];
+        IglooMaterial kk = material(IGLOO_MATERIAL_KAJIYA_KAY);
+        t = vec3(t.x / n, t.y / n, t.z / n);
+        EXPECT(igloo_scene_visibility(tuft_scene, layout64, a, t, 0, &so, vis, NULL, 2 * F),
+               IGLOO_OK);
+        EXPECT(igloo_shade(layout64, one, a, t, &so, all_visible, 2 * F, &kk, z, &lit), IGLOO_OK);
+        EXPECT(igloo_shade(layout64, one, a, t, &so, vis, 2 * F, &kk, z, &shadowed), IGLOO_OK);
+        EXPECT(igloo_shade(layout64, one, a, t, &so, vis, 2 * F, &kk, z, &again), IGLOO_OK);
+        CHECK(shadowed.x < lit.x && shadowed.x > 0.0f);
+        CHECK(memcmp(&shadowed, &again, sizeof again) == 0);
+    }
+    igloo_lighting_free(one);
+    igloo_layout_free(l256);
+}
+
+/* ---- 16 threads shading with one layout and one lighting -------------------------------- */
+
+#define SHADE_POINTS 12
+
+typedef struct ShadeResults {
+    IglooVec3 rgb[SHADE_POINTS][3]; /* Lambert surface, Kajiya-Kay and fiber strand points */
+    int bad_status;
+    int first; /* the point this thread starts from, so that threads go in different orders */
+} ShadeResults;
+
+static IglooLighting *shared_lighting;
+static float shade_vis[SHADE_POINTS][2 * F];
+static ShadeResults shade_reference;
+static ShadeResults shade_per_thread[THREADS];
+
+static void shade_compute(ShadeResults *r) {
+    IglooMaterial m[3];
+    IglooVisibilityOptions so = strand_options();
+    int k, j;
+    m[0] = material(IGLOO_MATERIAL_LAMBERT);
+    m[1] = material(IGLOO_MATERIAL_KAJIYA_KAY);
+    m[2] = material(IGLOO_MATERIAL_FIBER);
+    m[0].color = vec3(0.8f, 0.6f, 0.5f);
+    m[1].color = vec3(0.4f, 0.25f, 0.1f);
+    m[1].specular = vec3(0.3f, 0.3f, 0.3f);
+    m[2].color = vec3(0.5f, 0.3f, 0.15f);
+    r->bad_status = 0;
+    for (k = 0; k < SHADE_POINTS; k++) {
+        int i = (k + r->first) % SHADE_POINTS;
+        IglooVec3 p = point_at(i), t = vec3(0.6f, 0.0f, 0.8f), view = vec3(0.0f, -0.6f, 0.8f);
+        /* Materials in changing orders, so that each thread's cache is in its own state. */
+        for (j = 0; j < 3; j++) {
+            int which = (j + i) % 3;
+            r->bad_status +=
+                igloo_shade(layout64, shared_lighting, p, which ? t : vec3(0, 0, 1),
+                            which ? &so : NULL, shade_vis[i], which ? 2 * F : F, &m[which], view,
+                            &r->rgb[i][which]) != IGLOO_OK;
+        }
+    }
+}
+
+static void *shade_worker(void *arg) {
+    shade_compute((ShadeResults *)arg);
+    return NULL;
+}
+
+static void test_shade_threads(void) {
+    pthread_t threads[THREADS];
+    int i, k, started = 0;
+    enum { W = 32, H = 16 };
+    static float map[W * H * 3];
+    IglooVisibilityOptions so = strand_options();
+    for (i = 0; i < W * H * 3; i++) map[i] = 0.2f + 0.01f * (float)(i % 37);
+    map[3 * (3 * W + 20)] = 500.0f; /* a sun in the map */
+    EXPECT(igloo_lighting_new(&shared_lighting), IGLOO_OK);
+    EXPECT(igloo_lighting_set_environment_map(shared_lighting, W, H, map, W * H * 3, NULL, F),
+           IGLOO_OK);
+    EXPECT(igloo_lighting_add_rect(shared_lighting, vec3(0, 0, 1.5f), vec3(0.4f, 0, 0),
+                                   vec3(0, 0.3f, 0), vec3(0, 0, -1), vec3(1, 0.9f, 0.8f), 5.0f),
+           IGLOO_OK);
+    EXPECT(igloo_lighting_add_sphere(shared_lighting, vec3(1, 1, 1), 0.2f, vec3(0.2f, 0.4f, 1),
+                                     8.0f),
+           IGLOO_OK);
+    EXPECT(igloo_lighting_add_distant(shared_lighting, vec3(0, 0.6f, 0.8f), vec3(1, 1, 1), 2.0f),
+           IGLOO_OK);
+    for (i = 0; i < SHADE_POINTS; i++) {
+        EXPECT(igloo_scene_visibility(tuft_scene, layout64, point_at(i), vec3(0.6f, 0.0f, 0.8f),
+                                      IGLOO_NO_STRAND, &so, shade_vis[i], NULL, 2 * F),
+               IGLOO_OK);
+    }
+    shade_compute(&shade_reference);
+    CHECK(shade_reference.bad_status == 0);
+    for (i = 0; i < THREADS; i++) {
+        memset(&shade_per_thread[i], 0, sizeof shade_per_thread[i]);
+        shade_per_thread[i].first = i;
+        started += pthread_create(&threads[i], NULL, shade_worker, &shade_per_thread[i]) == 0;
+    }
+    CHECK(started == THREADS);
+    for (i = 0; i < started; i++) {
+        pthread_join(threads[i], NULL);
+    }
+    for (i = 0; i < THREADS; i++) {
+        CHECK(shade_per_thread[i].bad_status == 0);
+        CHECK(memcmp(shade_per_thread[i].rgb, shade_reference.rgb, sizeof shade_reference.rgb) ==
+              0);
+    }
+    /* Not trivially equal: the points differ. */
+    {
+        int differ = 0;
+        for (k = 1; k < SHADE_POINTS; k++) {
+            differ += shade_reference.rgb[k][1].x != shade_reference.rgb[0][1].x;
+        }
+        CHECK(differ > 0 && shade_reference.rgb[0][2].x > 0.0f);
+    }
+    igloo_lighting_free(shared_lighting);
+}
+
 int main(void) {
     test_version_and_error();
     make_tuft();
@@ -1175,6 +2085,12 @@ int main(void) {
     test_scene();
     test_scene_density();
     test_threads();
+    fill_visibility();
+    test_material_default();
+    test_lighting_errors();
+    test_shade_errors();
+    test_shade_values();
+    test_shade_threads();
     igloo_scene_free(tuft_scene);
     igloo_layout_free(layout64);
     printf("%d passed, %d failed\n", passed, failed);

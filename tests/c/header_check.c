@@ -14,11 +14,19 @@ typedef IglooStatus (*visibility_fn)(const IglooLayout *, IglooVec3, IglooVec3,
                                      const IglooSegment *, size_t,
                                      const IglooVisibilityOptions *, float *, IglooVec3 *,
                                      size_t);
+typedef IglooStatus (*shade_fn)(const IglooLayout *, const IglooLighting *, IglooVec3,
+                                IglooVec3, const IglooVisibilityOptions *, const float *,
+                                size_t, const IglooMaterial *, IglooVec3, IglooVec3 *);
+typedef IglooStatus (*environment_map_fn)(IglooLighting *, uint32_t, uint32_t, const float *,
+                                          size_t, const float *, uint32_t);
 
 int igloo_header_check(void);
 
 int igloo_header_check(void) {
     visibility_fn v = igloo_visibility;
+    shade_fn sh = igloo_shade;
+    environment_map_fn env = igloo_lighting_set_environment_map;
+    IglooMaterial material;
     IglooStatus s = IGLOO_OK;
     IglooVisibilityOptions o;
     IglooStrands strands;
@@ -31,7 +39,11 @@ int igloo_header_check(void) {
     mesh.index_count = IGLOO_MAX_TRIANGLES;
     mesh.flags = IGLOO_MESH_TWO_SIDED;
     seg.width = 1.0f;
+    material.size = (uint32_t)sizeof material;
+    material.kind = IGLOO_MATERIAL_LAMBERT + IGLOO_MATERIAL_KAJIYA_KAY + IGLOO_MATERIAL_FIBER;
     (void)v;
+    (void)sh;
+    (void)env;
     (void)strands;
     (void)mesh;
     (void)seg;
@@ -46,7 +58,19 @@ int igloo_header_check(void) {
     (void)igloo_scene_segment_count;
     (void)igloo_scene_triangle_count;
     (void)igloo_scene_free;
+    (void)igloo_scene_add_density;
+    (void)igloo_lighting_new;
+    (void)igloo_lighting_free;
+    (void)igloo_lighting_light_count;
+    (void)igloo_lighting_set_constant;
+    (void)igloo_lighting_set_sky;
+    (void)igloo_lighting_add_rect;
+    (void)igloo_lighting_add_disk;
+    (void)igloo_lighting_add_sphere;
+    (void)igloo_lighting_add_distant;
+    (void)igloo_material_default;
     return (int)s + (int)o.flags + (IGLOO_NO_STRAND == UINT32_MAX) + IGLOO_MAX_FACES +
+           (IGLOO_MAX_LIGHTS > 0) + (IGLOO_MAX_ENVIRONMENT_TEXELS > 0) + (int)material.kind +
            IGLOO_ERROR_NULL_POINTER + IGLOO_ERROR_INVALID_ARGUMENT +
            IGLOO_ERROR_BUFFER_TOO_SMALL + IGLOO_ERROR_PANIC;
 }

@@ -242,7 +242,7 @@ impl Polygon {
     }
 
     /// Azimuths in `(a, b)` where edge `e`'s line crosses the circle of radius `r`.
-    fn circle_crossings(&self, e: usize, r: f64, a: f64, b: f64, out: &mut Vec<f64>) {
+    fn circle_crossings(&self, e: usize, r: f64, a: f64, b: f64, out: &mut Cuts) {
         let c = self.planes[e].1;
         let d = c.abs();
         if d >= r || r.is_infinite() {
@@ -252,7 +252,7 @@ impl Polygon {
         let h = (d / r).acos();
         for base in [alpha - h, alpha + h] {
             // Bring into [a, a + 2π) and keep if inside (a, b).
-            let t = a + (base - a).rem_euclid(std::f64::consts::TAU);
+            let t = a + wrap_tau(base - a);
             if t > a && t < b {
                 out.push(t);
             }
@@ -339,6 +339,58 @@ fn triangle_solid_angle(a: glam::DVec3, b: glam::DVec3, c: glam::DVec3) -> f64 {
     2.0 * num.atan2(den)
 }
 
+/// `x` brought into `[0, 2π)`. `rem_euclid` would call `fmod` and `floor` is a libcall on
+/// baseline x86-64; truncation to an integer is one instruction.
+#[inline]
+fn wrap_tau(x: f64) -> f64 {
+    use std::f64::consts::TAU;
+    let mut t = x - TAU * ((x / TAU) as i64 as f64);
+    if t < 0.0 {
+        t += TAU;
+    }
+    if t >= TAU {
+        t -= TAU;
+    }
+    t
+}
+
+/// The azimuths where a polygon's integrand changes form within one ring: its corners (at most
+/// [`Polygon::MAX`]) and each edge line's crossings of the ring's two circles (two per circle),
+/// on the stack (this runs once per ring per polygon per shading point).
+#[derive(Clone, Copy)]
+struct Cuts {
+    values: [f64; Polygon::MAX * 5],
+    len: usize,
+}
+
+impl Default for Cuts {
+    fn default() -> Cuts {
+        Cuts {
+            values: [0.0; Polygon::MAX * 5],
+            len: 0,
+        }
+    }
+}
+
+impl Cuts {
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+    fn push(&mut self, x: f64) {
+        // The counts above bound len; a slot beyond them would be a bug, kept harmless.
+        if let Some(slot) = self.values.get_mut(self.len) {
+            *slot = x;
+            self.len += 1;
+        }
+    }
+    fn sort(&mut self) {
+        self.values[..self.len].sort_unstable_by(|x, y| x.total_cmp(y));
+    }
+    fn as_slice(&self) -> &[f64] {
+        &self.values[..self.len]
+    }
+}
+
 /// Call `visit(face, solid_angle)` for every face the polygon covers, with the solid angle of
 /// the part of the face it covers.
 pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(usize, f32)) {
@@ -385,7 +437,7 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
     let ring_lo = layout.ring_at(poly.distance_sq_lower_bound());
     let ring_hi = layout.ring_at(r_max_sq);
     let radii = layout.radii_sq();
-    let mut cuts = Vec::with_capacity(24);
+    let mut cuts = Cuts::default();
     for ring in ring_lo..=ring_hi {
         let r_in = if ring == 0 {
             0.0
@@ -399,7 +451,7 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
         // Every azimuth in the range where the integrand changes form, once for the ring.
         cuts.clear();
         for &k in kinks {
-            let t = phi_lo + (k - phi_lo).rem_euclid(TAU);
+            let t = phi_lo + wrap_tau(k - phi_lo);
             if t > phi_lo && t < phi_hi {
                 cuts.push(t);
             }
@@ -408,7 +460,8 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
             poly.circle_crossings(e, r_in, phi_lo, phi_hi, &mut cuts);
             poly.circle_crossings(e, r_out, phi_lo, phi_hi, &mut cuts);
         }
-        cuts.sort_by(|x, y| x.total_cmp(y));
+        cuts.sort();
+        let cuts = cuts.as_slice();
         let mut cache = EdgeCache::new();
         if r.faces == 1 {
             let omega = sector_integral(poly, &cuts, r_in, r_out, phi_lo, phi_hi, &mut cache);

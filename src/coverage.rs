@@ -464,7 +464,7 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
         let cuts = cuts.as_slice();
         let mut cache = EdgeCache::new();
         if r.faces == 1 {
-            let omega = sector_integral(poly, &cuts, r_in, r_out, phi_lo, phi_hi, &mut cache);
+            let omega = sector_integral(poly, cuts, r_in, r_out, phi_lo, phi_hi, &mut cache);
             if omega > 0.0 {
                 visit(r.first_face as usize, omega as f32);
             }

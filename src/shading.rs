@@ -597,7 +597,7 @@ mod tests {
         assert!((fresnel_dielectric(1.0, 1.5) - 0.04).abs() < 1e-4);
         assert_eq!(fresnel_dielectric(0.0, 1.5), 1.0);
         // I_0(1) = 1.2660658..., I_0(5) = 27.239872...
-        assert!((i0(1.0) - 1.266_065_9).abs() < 1e-5);
+        assert!((i0(1.0) - 1.266_066).abs() < 1e-5);
         assert!((i0(5.0) - 27.239_872).abs() < 1e-3);
         // ln I_0(20) = ln 4.355828e7 = 17.5896.
         assert!((log_i0(20.0) - 17.5896).abs() < 5e-3);

@@ -136,12 +136,12 @@ fn tree_twigs_cubic_bezier() {
     let (blo, bhi) = scene.bounds().unwrap();
     assert_vec(
         blo,
-        Vec3::new(-757.875_977, -620.348_022, 179.268_997),
+        Vec3::new(-757.876, -620.348, 179.269),
         1e-5,
     );
     assert_vec(
         bhi,
-        Vec3::new(670.703_979, 681.716_003, 1_811.839_966),
+        Vec3::new(670.704, 681.716, 1_811.84),
         1e-5,
     );
     // Constant displayColor (0.25, 0.25, 1) on every vertex; no opacity; no stage metadata.
@@ -331,7 +331,7 @@ fn shaderball_environment_rect_lights() {
     assert_vec(left.radiance, Vec3::splat(9.0), 1e-6);
     assert_vec(
         left.to_world.transform_point3(Vec3::ZERO),
-        Vec3::new(-41.366_699, 19.882, 20.3048),
+        Vec3::new(-41.3667, 19.882, 20.3048),
         1e-5,
     );
     assert_vec(left.to_world.transform_vector3(Vec3::NEG_Z), Vec3::X, 1e-6);

@@ -93,7 +93,9 @@ impl BuiltinParams {
             (p - h.center).normalize_or(Vec3::Y)
         })];
         if self.ground.is_some() {
-            meshes.push(mesh("ground", &scene.triangles[sphere_count..], &|_| Vec3::Y));
+            meshes.push(mesh("ground", &scene.triangles[sphere_count..], &|_| {
+                Vec3::Y
+            }));
         }
         let eye = h.center + h.radius * Vec3::new(0.0, 0.8, 6.0);
         let target = h.center + h.radius * Vec3::new(0.0, -0.1, 0.0);

@@ -134,16 +134,8 @@ fn tree_twigs_cubic_bezier() {
     assert_close(lo, 1.0, 1e-4);
     // facts.py: world bounds of the tessellated points (de Casteljau in Python).
     let (blo, bhi) = scene.bounds().unwrap();
-    assert_vec(
-        blo,
-        Vec3::new(-757.876, -620.348, 179.269),
-        1e-5,
-    );
-    assert_vec(
-        bhi,
-        Vec3::new(670.704, 681.716, 1_811.84),
-        1e-5,
-    );
+    assert_vec(blo, Vec3::new(-757.876, -620.348, 179.269), 1e-5);
+    assert_vec(bhi, Vec3::new(670.704, 681.716, 1_811.84), 1e-5);
     // Constant displayColor (0.25, 0.25, 1) on every vertex; no opacity; no stage metadata.
     assert_eq!(scene.strand_colors.len(), 36_459);
     assert!(scene

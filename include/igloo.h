@@ -37,6 +37,11 @@
  *   never depend on the thread.
  * - Panics: an internal bug is caught at the boundary and returned as IGLOO_ERROR_PANIC; it
  *   never unwinds into, or aborts, the host.
+ * - Versions: IGLOO_VERSION_MAJOR, _MINOR, _PATCH and the packed IGLOO_VERSION are this
+ *   header's; igloo_version() and igloo_version_number() the library's. A minor version only
+ *   adds (functions, constants, flags, fields at the end of a sized struct); a major version
+ *   may change or remove anything. A host runs with any library of its header's major and at
+ *   least its minor: the shared library's SONAME is libigloo.so.MAJOR.
  */
 
 #ifndef IGLOO_H
@@ -54,6 +59,32 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
+
+/**
+ * Major version of the header: a new major may change or remove functions, types and
+ * constants (recompile, and perhaps change code). A library is compatible with a host built
+ * against this header only if its major version is the same.
+ */
+#define IGLOO_VERSION_MAJOR 0
+
+/**
+ * Minor version of the header: a new minor only adds (functions, constants, flags, fields at
+ * the end of a sized struct); a host built against an older minor of the same major runs
+ * unchanged with this library. Below 256.
+ */
+#define IGLOO_VERSION_MINOR 1
+
+/**
+ * Patch version of the header: fixes only, no change to the interface. Below 256.
+ */
+#define IGLOO_VERSION_PATCH 0
+
+/**
+ * The header's version as one number, `(MAJOR << 16) | (MINOR << 8) | PATCH` (0.1.0 is
+ * 0x000100), for compile-time checks such as `#if IGLOO_VERSION >= 0x000200`. Compare it with
+ * `igloo_version_number()` to check the library a host runs with.
+ */
+#define IGLOO_VERSION (((IGLOO_VERSION_MAJOR << 16) | (IGLOO_VERSION_MINOR << 8)) | IGLOO_VERSION_PATCH)
 
 /**
  * The most faces per hemisphere a layout accepts.
@@ -469,6 +500,15 @@ extern "C" {
  * NULL; do not free). Thread-safe.
  */
 const char *igloo_version(void);
+
+/**
+ * The library's version packed as `IGLOO_VERSION` packs the header's: `(MAJOR << 16) |
+ * (MINOR << 8) | PATCH`. A host checks at run time that the library it loaded serves the
+ * header it was built with, which needs the same major and at least the header's minor:
+ * `igloo_version_number() >> 16 == IGLOO_VERSION_MAJOR && igloo_version_number() >> 8 >=
+ * IGLOO_VERSION >> 8`. Thread-safe.
+ */
+uint32_t igloo_version_number(void);
 
 /**
  * The message of the last failed call on the calling thread, as a NUL-terminated UTF-8

@@ -71,7 +71,7 @@ impl Reference {
                         let sin = (1.0 - axis.dot(d).powi(2)).max(0.0).sqrt();
                         (d, sin / (pi * pi))
                     };
-                    if !(pdf > 0.0) {
+                    if pdf.is_nan() || pdf <= 0.0 {
                         return (dir, Vec3::ZERO);
                     }
                     (dir, prepared.eval(dir) * lighting.radiance(p, dir) / pdf)

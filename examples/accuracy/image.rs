@@ -1,0 +1,179 @@
+//! Shading points laid out as an image: a pinhole camera's primary hits (traced with the
+//! pure-Rust tracer), and the PNGs of igloo's, the reference's and their difference.
+
+use crate::trace::{Hit, RtScene};
+use glam::Vec3;
+use igloo::io::SceneDescription;
+use igloo::ShadingPoint;
+use std::path::Path;
+
+/// A pinhole camera looking down `forward`.
+pub struct Camera {
+    eye: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+    tan_half_x: f32,
+    aspect: f32,
+}
+
+impl Camera {
+    /// The scene's first camera (the built-in one: eye (0, 0.8, 6), target (0, -0.1, 0), 40°
+    /// vertical), else one framing the hair as the render host does.
+    pub fn for_scene(desc: &SceneDescription, center: Vec3, radius: f32, aspect: f32) -> Camera {
+        let c = desc.cameras.first().cloned().unwrap_or_else(|| {
+            let eye = center + radius * Vec3::new(0.0, 0.35, 2.9);
+            igloo::io::Camera {
+                name: "auto".to_string(),
+                to_world: igloo::builtin::look_at(eye, center, Vec3::Y),
+                horizontal_fov: None,
+                vertical_fov: Some(40f32.to_radians()),
+            }
+        });
+        let m = c.to_world;
+        let forward = m.transform_vector3(Vec3::NEG_Z).normalize();
+        let up0 = m.transform_vector3(Vec3::Y).normalize();
+        let right = forward.cross(up0).normalize();
+        Camera {
+            eye: m.transform_point3(Vec3::ZERO),
+            forward,
+            right,
+            up: right.cross(forward),
+            tan_half_x: (0.5 * c.horizontal_fov_for(aspect)).tan(),
+            aspect,
+        }
+    }
+
+    /// Unit direction through image point `(sx, sy)` in `[0, 1]^2`, `(0, 0)` the top left.
+    fn ray(&self, sx: f32, sy: f32) -> Vec3 {
+        let x = (2.0 * sx - 1.0) * self.tan_half_x;
+        let y = (1.0 - 2.0 * sy) * self.tan_half_x / self.aspect;
+        (self.forward + self.right * x + self.up * y).normalize()
+    }
+}
+
+/// The shading point each pixel centre's primary ray reaches first (`None`: background): on a
+/// strand, the point of its axis nearest the hit, with its tangent and strand; on a triangle,
+/// the hit moved `1e-4 (1 + |p|)` off the surface along the geometric normal facing the camera.
+pub fn primary_points(
+    rt: &RtScene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+) -> Vec<Option<ShadingPoint>> {
+    use rayon::prelude::*;
+    (0..width * height)
+        .into_par_iter()
+        .map(|pixel| {
+            let (x, y) = (pixel % width, pixel / width);
+            let dir = camera.ray(
+                (x as f32 + 0.5) / width as f32,
+                (y as f32 + 0.5) / height as f32,
+            );
+            match rt.closest_hit(camera.eye, dir, f32::INFINITY)? {
+                (_, Hit::Segment { index, u }) => {
+                    let s = rt.segments[index];
+                    let axis = s.p1 - s.p0;
+                    Some(ShadingPoint::strand(
+                        s.p0 + axis * u,
+                        axis.try_normalize()?,
+                        Some(s.strand),
+                    ))
+                }
+                (t, Hit::Triangle { index }) => {
+                    let v = rt.triangles[index].v;
+                    let mut n = (v[1] - v[0]).cross(v[2] - v[0]).try_normalize()?;
+                    if n.dot(dir) > 0.0 {
+                        n = -n;
+                    }
+                    let p = camera.eye + dir * t;
+                    Some(ShadingPoint::surface(
+                        p + n * (1e-4 * (1.0 + p.length())),
+                        n,
+                    ))
+                }
+            }
+        })
+        .collect()
+}
+
+/// Background of the AO panels (dark blue-grey, so that AO 0 stays distinguishable).
+const BACKGROUND: [u8; 3] = [24, 28, 40];
+/// Gap between the panels of the side-by-side image, in pixels.
+const GAP: u32 = 4;
+
+fn srgb(c: f32) -> u8 {
+    let c = if c.is_finite() {
+        c.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let s = if c <= 0.003_130_8 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0).round() as u8
+}
+
+/// An AO panel: grey levels (sRGB-encoded linear AO).
+pub fn ao_panel(values: &[Option<f32>]) -> Vec<[u8; 3]> {
+    values
+        .iter()
+        .map(|v| v.map_or(BACKGROUND, |a| [srgb(a); 3]))
+        .collect()
+}
+
+/// The difference panel, `igloo - reference`: blue where igloo is darker, red where it is
+/// brighter, white at zero, full colour at `±scale`; background black.
+pub fn difference_panel(
+    igloo: &[Option<f32>],
+    reference: &[Option<f32>],
+    scale: f32,
+) -> Vec<[u8; 3]> {
+    igloo
+        .iter()
+        .zip(reference)
+        .map(|(a, b)| match (a, b) {
+            (Some(a), Some(b)) => {
+                let t = ((a - b) / scale).clamp(-1.0, 1.0);
+                let fade = (255.0 * (1.0 - t.abs())).round() as u8;
+                if t >= 0.0 {
+                    [255, fade, fade]
+                } else {
+                    [fade, fade, 255]
+                }
+            }
+            _ => [0, 0, 0],
+        })
+        .collect()
+}
+
+/// Write an 8-bit RGB PNG.
+pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[[u8; 3]]) -> Result<(), String> {
+    let err = |e: &dyn std::fmt::Display| format!("cannot write `{}`: {e}", path.display());
+    let file = std::fs::File::create(path).map_err(|e| err(&e))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header().map_err(|e| err(&e))?;
+    let bytes: Vec<u8> = pixels.iter().flatten().copied().collect();
+    writer.write_image_data(&bytes).map_err(|e| err(&e))?;
+    writer.finish().map_err(|e| err(&e))
+}
+
+/// Panels of `width x height` side by side, `GAP` pixels of white between them.
+pub fn side_by_side(width: u32, height: u32, panels: &[&[[u8; 3]]]) -> (u32, Vec<[u8; 3]>) {
+    let k = panels.len() as u32;
+    let total = k * width + (k - 1) * GAP;
+    let mut out = vec![[255u8; 3]; (total * height) as usize];
+    for (j, panel) in panels.iter().enumerate() {
+        let x0 = j as u32 * (width + GAP);
+        for y in 0..height {
+            for x in 0..width {
+                out[(y * total + x0 + x) as usize] = panel[(y * width + x) as usize];
+            }
+        }
+    }
+    (total, out)
+}

@@ -1,0 +1,1084 @@
+//! Accuracy harness (issue 6): how close igloo's noise-free visibility comes to ray tracing,
+//! in numbers, against a converged Embree reference on the same shading points.
+//!
+//! ```text
+//! cargo run --release --features embree --example accuracy -- [--scene builtin|builtin-small|PATH]
+//!     [--points N] [--reference-rays N] [--faces LIST] [--variants LIST] [--out DIR]
+//! ```
+//!
+//! 1. **Points.** `--points N` shading points sampled deterministically on the scene: half on
+//!    strands (a random point of a random segment's axis, its own strand ignored), half on the
+//!    surfaces near the hair (area-weighted). A file without meshes gets a ground plane below
+//!    its strands, so it has surface points too.
+//! 2. **Reference.** Embree's ambient occlusion at every point with `--reference-rays` rays
+//!    (surface: cosine-weighted visibility over the hemisphere; strand: visibility weighted by
+//!    the hair diffuse lobe `sin(ω, tangent)` over the sphere), cached on disk under
+//!    `--cache DIR` by a hash of the scene, the points, the ray count and the seed.
+//! 3. **Table.** For each igloo setting (F = 64 ... 1024; the calibrated model with exact
+//!    coverage, the paper's method, and each speed-up: far-field clusters, the density grid,
+//!    §3's strand subsampling and distance selection), mean absolute error, RMSE, 99th
+//!    percentile and bias of the AO, separately at surface and strand points, and igloo's time
+//!    per point. The settings that project every segment (exact, paper, §3) cost tens to
+//!    hundreds of milliseconds a point on a large scene, so they are measured on
+//!    `--full-points` of the points (every k-th, which keeps the classes' shares); the table
+//!    says on how many. The paper model's strength is fitted to the reference (on at most 48
+//!    of those points), the most favourable choice for it.
+//! 4. **Equal error.** For the render host's default setting (F = 256, density grid beyond 0.1),
+//!    Embree's own error and time at 16, 32, ..., 4096 rays per point, measured on the same
+//!    points against the reference, which uses independent samples (another sample-sequence
+//!    index), so that an estimate is never scored against its own rays; then the ray count at
+//!    which Embree's mean error first falls to igloo's, the time each took and the ratio.
+//! 5. **Images.** A low-resolution view (the scene's camera, else one framing the hair) whose
+//!    primary hits, found by the pure-Rust tracer, are shaded by igloo (default setting) and by
+//!    the reference: `igloo.png`, `reference.png`, `difference.png` (igloo - reference, blue
+//!    darker, red brighter, full colour at ±0.05) and the three side by side in
+//!    `side_by_side.png`, under `--out DIR`.
+//!
+//! Times are CPU time per point: the CPU time rayon's worker threads spend on a batch of
+//! points (from `/proc/thread-self/schedstat`; where that is missing, each point's wall time
+//! on its thread), divided by the point count. So other processes on a busy machine and the
+//! thread count change them little; the first line says what machine measured them.
+
+#[path = "../render/trace.rs"]
+mod trace;
+
+mod cache;
+mod image;
+mod points;
+
+use glam::Vec3;
+use igloo::{
+    ambient_occlusion, Construction, CoverageRule, Layout, LayoutParams, Model, Options, PointKind,
+    Scene, ShadingPoint, Workspace,
+};
+use igloo_embree::{EmbreeScene, StrandInput};
+use points::{SceneChoice, Subject};
+use rayon::prelude::*;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+use trace::{RtScene, RtSegment, RtTriangle};
+
+const USAGE: &str = "\
+usage: accuracy [options]
+
+  --scene S            builtin (default: the render host's hair ball, 10,000 strands x 32
+                       segments on a sphere over a ground), builtin-small (the tests' ball,
+                       2,000 x 16), or a scene file (.hair, .usda, ...; a ground plane is added
+                       below a file without meshes)
+  --points N           shading points, half on strands, half on surfaces (default 2000)
+  --reference-rays N   Embree rays per point of the converged reference (default 4096)
+  --faces LIST         igloo faces per hemisphere, comma-separated (default 64,128,256,512,1024)
+  --variants LIST      igloo settings at each F, comma-separated, of: exact, paper, far-field,
+                       density, subsample, distance (default: all)
+  --full-points N      settings that project every segment (exact, paper, subsample,
+                       distance) are measured on N of the points, evenly spread over them
+                       (default 400; the table says how many)
+  --embree-rays LIST   ray counts of the equal-error comparison (default 16,32,...,4096)
+  --image WxH          size of the image comparison, or `off` (default 160x108)
+  --image-rays N       Embree rays per pixel of the image's reference (default 1024)
+  --hair-opacity A     strand opacity where the file gives none (built-in: 0.35)
+  --out DIR            where the images go (default target/accuracy)
+  --cache DIR          where the reference is cached, or `off` (default target/accuracy-cache)
+  --threads N          worker threads (default: all cores)";
+
+/// Largest accepted point count.
+const MAX_POINTS: usize = 1 << 22;
+/// Largest accepted ray count per point.
+const MAX_RAYS: u32 = 1 << 22;
+/// Largest accepted image side.
+const MAX_SIDE: u32 = 4096;
+/// Sample-sequence index of the reference's point `i` is `REFERENCE_SEED + i`; the measured
+/// Embree estimates use `i` itself, the image's reference `IMAGE_SEED + pixel`.
+const REFERENCE_SEED: u32 = 0x4000_0000;
+const IMAGE_SEED: u32 = 0x6000_0000;
+/// Density grid resolution and distance of the render host's default far field.
+const DENSITY_RESOLUTION: u32 = 128;
+const DENSITY_BEYOND: f32 = 0.1;
+/// Far-field clusters: aggregated when smaller than this many face sizes (in angle).
+const FAR_FIELD: f32 = 1.0;
+/// §3: the fraction of strands kept, and the distance selection's radius.
+const STRAND_FRACTION: f32 = 0.5;
+const DISTANCE_SELECTION: f32 = 0.5;
+/// The paper model's strength is fitted on at most this many of the points, with this many
+/// golden-section steps after a linear guess.
+const FIT_POINTS: usize = 48;
+const FIT_STEPS: usize = 4;
+/// Full scale of the difference image.
+const DIFFERENCE_SCALE: f32 = 0.05;
+/// The render host's default face count.
+const DEFAULT_FACES: u32 = 256;
+
+/// One igloo setting at a face count.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Variant {
+    /// Calibrated model, exact coverage, exact layout, every segment projected.
+    Exact,
+    /// The 2005 method as published: `δV = s / d` (strength fitted to the reference), even
+    /// coverage, the paper's layout construction.
+    Paper,
+    /// `Exact` with far-field clusters.
+    FarField,
+    /// `Exact` with the density-grid far field (the render host's default at F = 256).
+    Density,
+    /// `Exact` with §3 strand subsampling.
+    Subsample,
+    /// `Exact` with §3 distance-based selection.
+    Distance,
+}
+
+const VARIANTS: [(Variant, &str); 6] = [
+    (Variant::Exact, "exact"),
+    (Variant::Paper, "paper"),
+    (Variant::FarField, "far-field"),
+    (Variant::Density, "density"),
+    (Variant::Subsample, "subsample"),
+    (Variant::Distance, "distance"),
+];
+
+impl Variant {
+    fn label(self, unit: f32, strength: Option<f32>) -> String {
+        match self {
+            Variant::Exact => "exact".to_string(),
+            Variant::Paper => format!(
+                "paper (s/d, s={:.3}, even, paper layout)",
+                strength.unwrap_or(f32::NAN)
+            ),
+            Variant::FarField => format!("far-field clusters K={FAR_FIELD}"),
+            Variant::Density => format!("density grid beyond {:.3}", DENSITY_BEYOND * unit),
+            Variant::Subsample => format!("§3 subsample {:.0}% strands", 100.0 * STRAND_FRACTION),
+            Variant::Distance => {
+                format!("§3 distance selection r={:.3}", DISTANCE_SELECTION * unit)
+            }
+        }
+    }
+
+    /// Whether the setting projects every segment (and so is measured on fewer points).
+    fn costly(self) -> bool {
+        matches!(
+            self,
+            Variant::Exact | Variant::Paper | Variant::Subsample | Variant::Distance
+        )
+    }
+
+    fn options(self, unit: f32) -> Options {
+        let base = Options::default();
+        match self {
+            Variant::Exact | Variant::Paper => base,
+            Variant::FarField => Options {
+                far_field: Some(FAR_FIELD),
+                ..base
+            },
+            Variant::Density => Options {
+                density_beyond: Some(DENSITY_BEYOND * unit),
+                ..base
+            },
+            Variant::Subsample => Options {
+                strand_fraction: STRAND_FRACTION,
+                ..base
+            },
+            Variant::Distance => Options {
+                distance_selection: Some(DISTANCE_SELECTION * unit),
+                ..base
+            },
+        }
+    }
+
+    fn layout(self, faces: u32) -> Result<Layout, String> {
+        let construction = if self == Variant::Paper {
+            Construction::Paper
+        } else {
+            Construction::Exact
+        };
+        Layout::new(LayoutParams {
+            construction,
+            ..LayoutParams::new(faces)
+        })
+        .map_err(|e| format!("F = {faces}: {e}"))
+    }
+}
+
+/// Command-line settings.
+#[derive(Clone, Debug, PartialEq)]
+struct Args {
+    scene: SceneChoice,
+    points: usize,
+    reference_rays: u32,
+    faces: Vec<u32>,
+    variants: Vec<Variant>,
+    full_points: usize,
+    embree_rays: Vec<u32>,
+    image: Option<(u32, u32)>,
+    image_rays: u32,
+    hair_opacity: Option<f32>,
+    out: PathBuf,
+    cache: Option<PathBuf>,
+    threads: Option<usize>,
+}
+
+impl Default for Args {
+    fn default() -> Self {
+        Args {
+            scene: SceneChoice::Builtin,
+            points: 2000,
+            reference_rays: 4096,
+            faces: vec![64, 128, 256, 512, 1024],
+            variants: VARIANTS.iter().map(|v| v.0).collect(),
+            full_points: 400,
+            embree_rays: (4..=12).map(|k| 1u32 << k).collect(),
+            image: Some((160, 108)),
+            image_rays: 1024,
+            hair_opacity: None,
+            out: PathBuf::from("target/accuracy"),
+            cache: Some(PathBuf::from("target/accuracy-cache")),
+            threads: None,
+        }
+    }
+}
+
+enum Command {
+    Run(Box<Args>),
+    Help,
+}
+
+fn parse_count<T: std::str::FromStr + PartialOrd + std::fmt::Display>(
+    flag: &str,
+    value: &str,
+    min: T,
+    max: T,
+) -> Result<T, String> {
+    match value.parse::<T>() {
+        Ok(n) if n >= min && n <= max => Ok(n),
+        _ => Err(format!(
+            "`{flag}` takes a whole number from {min} to {max}, got `{value}`"
+        )),
+    }
+}
+
+fn parse_list<T>(
+    flag: &str,
+    value: &str,
+    item: impl Fn(&str) -> Result<T, String>,
+) -> Result<Vec<T>, String> {
+    let items: Vec<T> = value
+        .split(',')
+        .map(|s| item(s.trim()))
+        .collect::<Result<_, _>>()?;
+    if items.is_empty() {
+        return Err(format!("`{flag}` needs at least one value"));
+    }
+    Ok(items)
+}
+
+/// Parse the arguments after the program name (`--flag value` or `--flag=value`).
+fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String> {
+    let mut a = Args::default();
+    let mut it = args.into_iter();
+    while let Some(arg) = it.next() {
+        if arg == "--help" || arg == "-h" {
+            return Ok(Command::Help);
+        }
+        let (flag, inline) = match arg.split_once('=') {
+            Some((f, v)) if f.starts_with("--") => (f.to_string(), Some(v.to_string())),
+            _ => (arg.clone(), None),
+        };
+        const FLAGS: [&str; 13] = [
+            "--scene",
+            "--points",
+            "--reference-rays",
+            "--faces",
+            "--variants",
+            "--full-points",
+            "--embree-rays",
+            "--image",
+            "--image-rays",
+            "--hair-opacity",
+            "--out",
+            "--cache",
+            "--threads",
+        ];
+        if !FLAGS.contains(&flag.as_str()) {
+            return Err(format!("unknown argument `{arg}`"));
+        }
+        let value = match inline {
+            Some(v) => v,
+            None => it.next().ok_or_else(|| format!("`{flag}` needs a value"))?,
+        };
+        match flag.as_str() {
+            "--scene" => a.scene = SceneChoice::parse(&value),
+            "--points" => a.points = parse_count(&flag, &value, 2, MAX_POINTS)?,
+            "--reference-rays" => a.reference_rays = parse_count(&flag, &value, 16, MAX_RAYS)?,
+            "--full-points" => a.full_points = parse_count(&flag, &value, 2, MAX_POINTS)?,
+            "--image-rays" => a.image_rays = parse_count(&flag, &value, 1, MAX_RAYS)?,
+            "--faces" => {
+                a.faces = parse_list(&flag, &value, |s| {
+                    parse_count(&flag, s, 1, igloo::MAX_FACES)
+                })?
+            }
+            "--variants" => {
+                a.variants = parse_list(&flag, &value, |s| {
+                    VARIANTS
+                        .iter()
+                        .find(|v| v.1 == s)
+                        .map(|v| v.0)
+                        .ok_or_else(|| {
+                            format!(
+                                "`--variants`: unknown setting `{s}` (expected exact, paper, far-field, density, subsample or distance)"
+                            )
+                        })
+                })?
+            }
+            "--embree-rays" => {
+                a.embree_rays = parse_list(&flag, &value, |s| parse_count(&flag, s, 1, MAX_RAYS))?;
+                a.embree_rays.sort_unstable();
+                a.embree_rays.dedup();
+            }
+            "--image" => {
+                a.image = if value == "off" {
+                    None
+                } else {
+                    let bad =
+                        || format!("`--image` takes WxH (e.g. 160x108) or off, got `{value}`");
+                    let (w, h) = value.split_once('x').ok_or_else(bad)?;
+                    let w = parse_count("--image width", w, 1, MAX_SIDE).map_err(|_| bad())?;
+                    let h = parse_count("--image height", h, 1, MAX_SIDE).map_err(|_| bad())?;
+                    Some((w, h))
+                }
+            }
+            "--hair-opacity" => {
+                a.hair_opacity = match value.parse::<f32>() {
+                    Ok(x) if (0.0..=1.0).contains(&x) => Some(x),
+                    _ => {
+                        return Err(format!(
+                            "`--hair-opacity` takes a number in [0, 1], got `{value}`"
+                        ))
+                    }
+                }
+            }
+            "--out" => a.out = PathBuf::from(value),
+            "--cache" => a.cache = (value != "off").then(|| PathBuf::from(value)),
+            "--threads" => a.threads = Some(parse_count(&flag, &value, 1, 1024)?),
+            _ => unreachable!("checked against FLAGS"),
+        }
+    }
+    Ok(Command::Run(Box::new(a)))
+}
+
+/// One line about the machine: logical CPUs, the CPU model, the thread count.
+fn machine() -> String {
+    let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, m)| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_string());
+    format!(
+        "machine: {cpus} logical CPUs (nproc), {model}; {} worker threads",
+        rayon::current_num_threads()
+    )
+}
+
+/// Error statistics of one class of points.
+#[derive(Clone, Copy, Debug, Default)]
+struct Errors {
+    count: usize,
+    mean_abs: f32,
+    rmse: f32,
+    p99: f32,
+    bias: f32,
+}
+
+fn errors(got: &[f32], want: &[f32]) -> Errors {
+    let d: Vec<f64> = got
+        .iter()
+        .zip(want)
+        .map(|(&a, &b)| a as f64 - b as f64)
+        .collect();
+    if d.is_empty() {
+        return Errors::default();
+    }
+    let n = d.len() as f64;
+    let mut abs: Vec<f64> = d.iter().map(|x| x.abs()).collect();
+    abs.sort_by(f64::total_cmp);
+    Errors {
+        count: d.len(),
+        mean_abs: (abs.iter().sum::<f64>() / n) as f32,
+        rmse: (d.iter().map(|x| x * x).sum::<f64>() / n).sqrt() as f32,
+        p99: abs[((n * 0.99).ceil() as usize).clamp(1, d.len()) - 1] as f32,
+        bias: (d.iter().sum::<f64>() / n) as f32,
+    }
+}
+
+/// Which class a point belongs to: 0 surface, 1 strand.
+fn class(p: &ShadingPoint) -> usize {
+    match p.kind {
+        PointKind::Surface => 0,
+        PointKind::Strand { .. } => 1,
+    }
+}
+
+/// Per-class errors (surface, strand) and the errors over all points.
+fn class_errors(points: &[ShadingPoint], got: &[f32], want: &[f32]) -> [Errors; 3] {
+    let split = |c: Option<usize>| {
+        let (g, w): (Vec<f32>, Vec<f32>) = points
+            .iter()
+            .zip(got.iter().zip(want))
+            .filter(|(p, _)| c.is_none() || c == Some(class(p)))
+            .map(|(_, (g, w))| (*g, *w))
+            .unzip();
+        errors(&g, &w)
+    };
+    [split(Some(0)), split(Some(1)), split(None)]
+}
+
+/// Values and per-class mean CPU time per point, in microseconds (surface, strand, all).
+struct Timed {
+    values: Vec<f32>,
+    micros: [f64; 3],
+}
+
+/// CPU time the calling thread has run, in nanoseconds (Linux: `/proc/thread-self/schedstat`).
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// CPU time all of rayon's worker threads have run, in nanoseconds.
+fn pool_cpu_ns() -> Option<u64> {
+    rayon::broadcast(|_| thread_cpu_ns()).into_iter().sum()
+}
+
+/// Evaluate `f` at every point in parallel (point `i` gets its index in `points`), one class
+/// after the other, each timed by the CPU time rayon's threads spend on it, so that other
+/// processes on a busy machine do not count. Where the kernel gives no thread CPU times, each
+/// point's wall time on its thread is used instead.
+fn timed<S: Send>(
+    points: &[ShadingPoint],
+    init: impl Fn() -> S + Sync + Send,
+    f: impl Fn(&mut S, usize, &ShadingPoint) -> Result<f32, String> + Sync + Send,
+) -> Result<Timed, String> {
+    let mut values = vec![f32::NAN; points.len()];
+    let mut ns = [0u64; 3];
+    let mut count = [0usize; 3];
+    for c in 0..2 {
+        let idx: Vec<usize> = (0..points.len())
+            .filter(|&i| class(&points[i]) == c)
+            .collect();
+        if idx.is_empty() {
+            continue;
+        }
+        let before = pool_cpu_ns();
+        let out: Vec<(f32, u64)> = idx
+            .par_iter()
+            .map_init(&init, |st, &i| {
+                let t = Instant::now();
+                let v = f(st, i, &points[i])?;
+                Ok((v, t.elapsed().as_nanos() as u64))
+            })
+            .collect::<Result<_, String>>()?;
+        let cpu = match (before, pool_cpu_ns()) {
+            (Some(a), Some(b)) if b > a => b - a,
+            _ => out.iter().map(|o| o.1).sum(),
+        };
+        for (&i, o) in idx.iter().zip(&out) {
+            values[i] = o.0;
+        }
+        ns[c] = cpu;
+        count[c] = idx.len();
+    }
+    ns[2] = ns[0] + ns[1];
+    count[2] = count[0] + count[1];
+    Ok(Timed {
+        values,
+        micros: [0, 1, 2].map(|c| {
+            if count[c] == 0 {
+                f64::NAN
+            } else {
+                ns[c] as f64 / count[c] as f64 * 1e-3
+            }
+        }),
+    })
+}
+
+/// igloo's ambient occlusion at every point.
+fn igloo_ao(
+    scene: &Scene,
+    layout: &Layout,
+    points: &[ShadingPoint],
+    opts: &Options,
+) -> Result<Timed, String> {
+    timed(
+        points,
+        || (Workspace::default(), vec![0.0; 2 * layout.face_count()]),
+        |(ws, vis), _, p| {
+            scene
+                .visibility(layout, *p, opts, ws, vis)
+                .map_err(|e| format!("igloo: {e}"))?;
+            Ok(ambient_occlusion(layout, *p, vis))
+        },
+    )
+}
+
+/// Embree's ambient occlusion at every point with `rays` rays, point `i` using the sample
+/// sequence of index `seed + i`.
+fn embree_ao(e: &EmbreeScene, points: &[ShadingPoint], rays: u32, seed: u32) -> Timed {
+    timed(
+        points,
+        || (),
+        |_, i, p| {
+            let index = seed.wrapping_add(i as u32);
+            Ok(match p.kind {
+                PointKind::Surface => e.surface_ao(p.position, p.axis, rays, index),
+                PointKind::Strand { strand } => {
+                    e.strand_ao(p.position, p.axis, rays, index, strand)
+                }
+            })
+        },
+    )
+    .expect("Embree's estimators do not fail")
+}
+
+/// The reference at `points` (from the cache when it has them).
+fn reference(
+    args: &Args,
+    embree: &EmbreeScene,
+    scene_key: cache::Key,
+    points: &[ShadingPoint],
+    rays: u32,
+    seed: u32,
+    what: &str,
+) -> Vec<f32> {
+    let mut key = scene_key;
+    key.points(points.iter().map(Some));
+    key.u32(rays);
+    key.u32(seed);
+    if let Some(dir) = &args.cache {
+        if let Some(v) = cache::read(dir, key, points.len()) {
+            eprintln!(
+                "accuracy: {what}: reference read from {}",
+                key.path(dir).display()
+            );
+            return v;
+        }
+    }
+    let t = Instant::now();
+    let v = embree_ao(embree, points, rays, seed).values;
+    eprintln!(
+        "accuracy: {what}: reference of {} points x {rays} rays in {:.1} s",
+        points.len(),
+        t.elapsed().as_secs_f32()
+    );
+    if let Some(dir) = &args.cache {
+        match cache::write(dir, key, &v) {
+            Ok(()) => eprintln!("accuracy: {what}: cached in {}", key.path(dir).display()),
+            Err(e) => eprintln!("accuracy: warning: {e}"),
+        }
+    }
+    v
+}
+
+/// The paper model's strength that minimises the mean absolute AO error on (a subset of) the
+/// points: a linear guess from two strengths, then a golden-section search around it.
+fn fit_paper_strength(
+    scene: &Scene,
+    layout: &Layout,
+    points: &[ShadingPoint],
+    want: &[f32],
+    unit: f32,
+) -> Result<f32, String> {
+    let step = points.len().div_ceil(FIT_POINTS).max(1);
+    let pts: Vec<ShadingPoint> = points.iter().step_by(step).copied().collect();
+    let want: Vec<f32> = want.iter().step_by(step).copied().collect();
+    let opts = |strength: f32| Options {
+        model: Model::Paper { strength },
+        coverage: CoverageRule::Even,
+        ..Options::default()
+    };
+    let ao = |s: f32| igloo_ao(scene, layout, &pts, &opts(s)).map(|t| t.values);
+    let cost = |s: f32| -> Result<f64, String> {
+        let v = ao(s)?;
+        Ok(v.iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs() as f64)
+            .sum::<f64>())
+    };
+    // δV = s/d against the solid angle w L / d² of a thin cylinder, over a face of 2π/F: about
+    // s = F / (2π d); start at the unit distance.
+    let s0 = layout.face_count() as f32 / (std::f32::consts::TAU * unit);
+    let (a0, a1) = (ao(s0)?, ao(2.0 * s0)?);
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for ((&x0, &x1), &w) in a0.iter().zip(&a1).zip(&want) {
+        let b = (x1 - x0) as f64 / s0 as f64; // slope
+        let a = x0 as f64 - b * s0 as f64; // intercept
+        num += b * (w as f64 - a);
+        den += b * b;
+    }
+    let guess = if den > 0.0 && num > 0.0 {
+        ((num / den) as f32).clamp(s0 / 1e3, s0 * 1e3)
+    } else {
+        s0
+    };
+    // Golden section over log s in [guess / 3, 3 guess].
+    let g = 0.618_034f32;
+    let (mut lo, mut hi) = ((guess / 3.0).ln(), (guess * 3.0).ln());
+    let mut x1 = hi - g * (hi - lo);
+    let mut x2 = lo + g * (hi - lo);
+    let (mut f1, mut f2) = (cost(x1.exp())?, cost(x2.exp())?);
+    for _ in 0..FIT_STEPS {
+        if f1 <= f2 {
+            hi = x2;
+            (x2, f2) = (x1, f1);
+            x1 = hi - g * (hi - lo);
+            f1 = cost(x1.exp())?;
+        } else {
+            lo = x1;
+            (x1, f1) = (x2, f2);
+            x2 = lo + g * (hi - lo);
+            f2 = cost(x2.exp())?;
+        }
+    }
+    Ok(if f1 <= f2 { x1.exp() } else { x2.exp() })
+}
+
+/// A measured igloo setting.
+struct Measured {
+    label: String,
+    faces: usize,
+    points: usize,
+    errors: [Errors; 3],
+    micros: [f64; 3],
+}
+
+fn fmt_micros(us: f64) -> String {
+    if !us.is_finite() {
+        "-".to_string()
+    } else if us >= 1e4 {
+        format!("{:.1} ms", us * 1e-3)
+    } else {
+        format!("{us:.0} us")
+    }
+}
+
+fn print_table(rows: &[Measured]) {
+    println!(
+        "| setting | F | points | surface mean abs | RMSE | p99 | bias | strand mean abs | RMSE | p99 | bias | time/point surface | strand |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for r in rows {
+        let e = |x: &Errors| {
+            if x.count == 0 {
+                "- | - | - | -".to_string()
+            } else {
+                format!(
+                    "{:.4} | {:.4} | {:.4} | {:+.4}",
+                    x.mean_abs, x.rmse, x.p99, x.bias
+                )
+            }
+        };
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            r.label,
+            r.faces,
+            r.points,
+            e(&r.errors[0]),
+            e(&r.errors[1]),
+            fmt_micros(r.micros[0]),
+            fmt_micros(r.micros[1])
+        );
+    }
+}
+
+/// The ray count where Embree's error crosses `target`, by log-log interpolation between the
+/// measured counts (`None` if it never gets there).
+fn crossing(rays: &[u32], err: &[f32], target: f32) -> Option<(usize, f64)> {
+    let first = err.iter().position(|&e| e <= target)?;
+    if first == 0 {
+        return Some((0, rays[0] as f64));
+    }
+    let (r0, r1) = ((rays[first - 1] as f64).ln(), (rays[first] as f64).ln());
+    let (e0, e1) = ((err[first - 1] as f64).ln(), (err[first] as f64).ln());
+    let t = if e0 > e1 {
+        ((e0 - (target as f64).ln()) / (e0 - e1)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    Some((first, (r0 + t * (r1 - r0)).exp()))
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    let start = Instant::now();
+    println!("{}", machine());
+    let subject: Subject = points::load(&args.scene, args.hair_opacity)?;
+    let desc = &subject.desc;
+    println!(
+        "scene: {}: {} strands, {} segments, {} triangles{}",
+        subject.name,
+        desc.strands.len(),
+        desc.strands.segment_count(),
+        desc.triangles().len(),
+        if subject.added_ground {
+            " (with a ground plane added below the strands)"
+        } else {
+            ""
+        }
+    );
+    for w in &desc.warnings {
+        eprintln!("accuracy: warning: {w}");
+    }
+    let layouts: Vec<(u32, Variant, Layout)> = args
+        .faces
+        .iter()
+        .flat_map(|&f| args.variants.iter().map(move |&v| (f, v)))
+        .map(|(f, v)| v.layout(f).map(|l| (f, v, l)))
+        .collect::<Result<_, _>>()?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("cannot create `{}`: {e}", args.out.display()))?;
+
+    // Both scenes from the same strands and triangles.
+    let triangles = desc.triangles();
+    let s = &desc.strands;
+    let embree = EmbreeScene::new(
+        &StrandInput {
+            points: &s.points,
+            counts: &s.counts,
+            widths: &s.widths,
+            opacities: &s.opacities,
+        },
+        &triangles.iter().map(|t| t.v).collect::<Vec<[Vec3; 3]>>(),
+    )
+    .map_err(|e| format!("Embree: {e}"))?;
+    let t = Instant::now();
+    let igloo = Scene::new(desc.strands.clone(), triangles.clone())
+        .map_err(|e| format!("igloo: {e}"))?
+        .with_density(DENSITY_RESOLUTION);
+    eprintln!(
+        "accuracy: igloo scene prepared in {:.2} s",
+        t.elapsed().as_secs_f32()
+    );
+    let mut scene_key = cache::Key::new();
+    scene_key.scene(desc);
+
+    let pts = points::sample(&subject, args.points);
+    let n_surface = pts.iter().filter(|p| class(p) == 0).count();
+    println!(
+        "points: {} ({n_surface} surface, {} strand); reference: Embree, {} rays per point, independent samples",
+        pts.len(),
+        pts.len() - n_surface,
+        args.reference_rays
+    );
+    if pts.len() < args.points {
+        eprintln!(
+            "accuracy: warning: only {} of {} points found (few triangles near the hair)",
+            pts.len(),
+            args.points
+        );
+    }
+    let want = reference(
+        args,
+        &embree,
+        scene_key,
+        &pts,
+        args.reference_rays,
+        REFERENCE_SEED,
+        "points",
+    );
+    for (c, name) in [(0, "surface"), (1, "strand")] {
+        let v: Vec<f32> = pts
+            .iter()
+            .zip(&want)
+            .filter(|(p, _)| class(p) == c)
+            .map(|(_, &w)| w)
+            .collect();
+        if !v.is_empty() {
+            let mean = v.iter().sum::<f32>() / v.len() as f32;
+            let sigma = v
+                .iter()
+                .map(|a| (a * (1.0 - a) / args.reference_rays as f32).sqrt())
+                .sum::<f32>()
+                / v.len() as f32;
+            println!(
+                "reference {name} points: mean AO {mean:.4}; its own noise is at most {sigma:.4} per point (Monte Carlo sigma; Sobol sampling does better)"
+            );
+        }
+    }
+
+    // The table.
+    let mut rows = Vec::new();
+    let mut default_row = None;
+    // The points of the costly settings: every `stride`-th, which keeps the classes' shares.
+    let stride = pts.len().div_ceil(args.full_points).max(1);
+    let (sub_pts, sub_want): (Vec<ShadingPoint>, Vec<f32>) = pts
+        .iter()
+        .zip(&want)
+        .step_by(stride)
+        .map(|(p, w)| (*p, *w))
+        .unzip();
+    for (f, v, layout) in &layouts {
+        let t = Instant::now();
+        let (pts, want) = if v.costly() {
+            (&sub_pts[..], &sub_want[..])
+        } else {
+            (&pts[..], &want[..])
+        };
+        let mut opts = v.options(subject.unit);
+        let mut strength = None;
+        if *v == Variant::Paper {
+            let s = fit_paper_strength(&igloo, layout, pts, want, subject.unit)?;
+            opts = Options {
+                model: Model::Paper { strength: s },
+                coverage: CoverageRule::Even,
+                ..opts
+            };
+            strength = Some(s);
+        }
+        let got = igloo_ao(&igloo, layout, pts, &opts)?;
+        let row = Measured {
+            label: v.label(subject.unit, strength),
+            faces: layout.face_count(),
+            points: pts.len(),
+            errors: class_errors(pts, &got.values, want),
+            micros: got.micros,
+        };
+        eprintln!(
+            "accuracy: F={f} {}: {:.1} s",
+            row.label,
+            t.elapsed().as_secs_f32()
+        );
+        if *f == DEFAULT_FACES && *v == Variant::Density {
+            default_row = Some(rows.len());
+        }
+        rows.push(row);
+    }
+    println!();
+    println!(
+        "AO error against the reference ({} rays), and CPU time per point:",
+        args.reference_rays
+    );
+    print_table(&rows);
+
+    // Equal error.
+    let default_opts = Variant::Density.options(subject.unit);
+    let default_layout = Variant::Density.layout(DEFAULT_FACES)?;
+    let default = match default_row {
+        Some(i) => (rows[i].errors, rows[i].micros),
+        None => {
+            let got = igloo_ao(&igloo, &default_layout, &pts, &default_opts)?;
+            (class_errors(&pts, &got.values, &want), got.micros)
+        }
+    };
+    println!();
+    println!(
+        "equal error: Embree at increasing ray counts (samples independent of the reference's) against igloo's default (F = {DEFAULT_FACES}, {}):",
+        Variant::Density.label(subject.unit, None)
+    );
+    println!("| estimator | surface mean abs | strand mean abs | all mean abs | time/point surface | strand | all |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    let line = |name: String, e: &[Errors; 3], us: &[f64; 3]| {
+        let m = |x: &Errors| {
+            if x.count == 0 {
+                "-".to_string()
+            } else {
+                format!("{:.4}", x.mean_abs)
+            }
+        };
+        println!(
+            "| {name} | {} | {} | {} | {} | {} | {} |",
+            m(&e[0]),
+            m(&e[1]),
+            m(&e[2]),
+            fmt_micros(us[0]),
+            fmt_micros(us[1]),
+            fmt_micros(us[2])
+        );
+    };
+    line("igloo default".to_string(), &default.0, &default.1);
+    let mut embree_rows = Vec::new();
+    for &rays in &args.embree_rays {
+        let got = embree_ao(&embree, &pts, rays, 0);
+        let e = class_errors(&pts, &got.values, &want);
+        line(format!("Embree {rays} rays"), &e, &got.micros);
+        embree_rows.push((e, got.micros));
+    }
+    println!();
+    for (c, name) in [(0, "surface"), (1, "strand"), (2, "all")] {
+        if default.0[c].count == 0 {
+            continue;
+        }
+        let target = default.0[c].mean_abs;
+        let errs: Vec<f32> = embree_rows.iter().map(|r| r.0[c].mean_abs).collect();
+        let igloo_us = default.1[c];
+        match crossing(&args.embree_rays, &errs, target) {
+            Some((k, interpolated)) => {
+                let embree_us = embree_rows[k].1[c];
+                // Embree's time is close to linear in the ray count: scale it to the
+                // interpolated count too.
+                let scaled = embree_us * interpolated / args.embree_rays[k] as f64;
+                println!(
+                    "equal error, {name} points: igloo {target:.4} in {}; Embree first reaches it at {} rays ({:.4}, {}): {:.1}x igloo's time (log-log interpolated: {:.0} rays, about {}, {:.1}x)",
+                    fmt_micros(igloo_us),
+                    args.embree_rays[k],
+                    errs[k],
+                    fmt_micros(embree_us),
+                    embree_us / igloo_us,
+                    interpolated,
+                    fmt_micros(scaled),
+                    scaled / igloo_us
+                );
+            }
+            None => println!(
+                "equal error, {name} points: igloo {target:.4} in {}; Embree does not reach it by {} rays ({:.4}, {})",
+                fmt_micros(igloo_us),
+                args.embree_rays.last().unwrap(),
+                errs.last().unwrap(),
+                fmt_micros(embree_rows.last().unwrap().1[c]),
+            ),
+        }
+    }
+
+    // The images.
+    if let Some((w, h)) = args.image {
+        println!();
+        let segments: Vec<RtSegment> = desc
+            .strands
+            .segments()
+            .map(|(strand, s)| RtSegment {
+                p0: s.p0,
+                p1: s.p1,
+                width: s.width,
+                opacity: s.opacity,
+                strand,
+            })
+            .collect();
+        if segments.len() + triangles.len() >= trace::MAX_REFS {
+            return Err("the scene is too large for the primary ray tracer".to_string());
+        }
+        let rt = RtScene::new(
+            segments,
+            triangles.iter().map(|t| RtTriangle { v: t.v }).collect(),
+        );
+        let camera =
+            image::Camera::for_scene(desc, subject.center, subject.radius, w as f32 / h as f32);
+        let pixels = image::primary_points(&rt, &camera, w, h);
+        let hit: Vec<ShadingPoint> = pixels.iter().flatten().copied().collect();
+        let want = reference(
+            args,
+            &embree,
+            scene_key,
+            &hit,
+            args.image_rays,
+            IMAGE_SEED,
+            "image",
+        );
+        let got = igloo_ao(&igloo, &default_layout, &hit, &default_opts)?;
+        let e = class_errors(&hit, &got.values, &want);
+        let spread = |v: &[f32]| {
+            let mut it = v.iter();
+            pixels
+                .iter()
+                .map(|p| p.map(|_| *it.next().unwrap()))
+                .collect::<Vec<Option<f32>>>()
+        };
+        let (a, b) = (spread(&got.values), spread(&want));
+        let (pa, pb) = (image::ao_panel(&a), image::ao_panel(&b));
+        let pd = image::difference_panel(&a, &b, DIFFERENCE_SCALE);
+        image::write_png(&args.out.join("igloo.png"), w, h, &pa)?;
+        image::write_png(&args.out.join("reference.png"), w, h, &pb)?;
+        image::write_png(&args.out.join("difference.png"), w, h, &pd)?;
+        let (tw, all) = image::side_by_side(w, h, &[&pa, &pb, &pd]);
+        image::write_png(&args.out.join("side_by_side.png"), tw, h, &all)?;
+        println!(
+            "image {w}x{h} ({} surface, {} strand pixels), igloo default vs reference: surface mean abs {:.4} (p99 {:.4}), strand {:.4} (p99 {:.4}); written to {}/{{igloo,reference,difference,side_by_side}}.png (difference: igloo - reference, full scale ±{DIFFERENCE_SCALE})",
+            e[0].count,
+            e[1].count,
+            e[0].mean_abs,
+            e[0].p99,
+            e[1].mean_abs,
+            e[1].p99,
+            args.out.display()
+        );
+    }
+    eprintln!("accuracy: done in {:.1} s", start.elapsed().as_secs_f32());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args = match parse_args(std::env::args().skip(1)) {
+        Ok(Command::Run(a)) => a,
+        Ok(Command::Help) => {
+            println!("{USAGE}");
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            eprintln!("accuracy: {e}\n\n{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(n) = args.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+        {
+            eprintln!("accuracy: cannot start the worker threads: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("accuracy: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<Command, String> {
+        parse_args(args.iter().map(|s| s.to_string()))
+    }
+
+    #[test]
+    fn parses_flags_and_rejects_bad_values() {
+        let Ok(Command::Run(a)) = parse(&["--points=100", "--faces", "64,256", "--image", "off"])
+        else {
+            panic!("should parse");
+        };
+        assert_eq!(
+            (a.points, a.faces.clone(), a.image),
+            (100, vec![64, 256], None)
+        );
+        for bad in [
+            &["--points", "0"][..],
+            &["--points", "x"],
+            &["--reference-rays", "-1"],
+            &["--faces", "64,,256"],
+            &["--faces", "70000"],
+            &["--variants", "fast"],
+            &["--image", "160"],
+            &["--image", "0x10"],
+            &["--hair-opacity", "2"],
+            &["--threads", "0"],
+            &["--points"],
+            &["--bogus"],
+        ] {
+            assert!(parse(bad).is_err(), "{bad:?} should be refused");
+        }
+    }
+
+    #[test]
+    fn crossing_interpolates_in_log_log() {
+        let rays = [16, 32, 64];
+        let err = [0.04, 0.02, 0.01];
+        assert_eq!(crossing(&rays, &err, 0.05), Some((0, 16.0)));
+        let (k, r) = crossing(&rays, &err, 0.02 * 0.5f32.sqrt()).unwrap();
+        assert_eq!(k, 2);
+        assert!((r - 32.0 * 2f64.sqrt()).abs() < 0.5, "{r}");
+        assert_eq!(crossing(&rays, &err, 0.001), None);
+    }
+}

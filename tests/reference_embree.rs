@@ -1,0 +1,545 @@
+//! igloo against the Embree reference (issue 6): ambient occlusion at surface points (the
+//! ground under a hair ball, the head it grows from) and at strand points, and per-face
+//! visibility binned into igloo's own faces, compared with converged Monte Carlo estimates
+//! traced by Embree 3 (`igloo-embree`: strands as round linear curves of the same widths,
+//! semi-transparent strands through an occlusion filter, the point's own strand ignored).
+//!
+//! The scene is the hair ball of `tests/reference.rs` (2,000 strands x 16 segments, root width
+//! 0.012, opacity 0.35, on a sphere over a ground): small enough for CI, dense enough that
+//! most points are well shadowed. 96 points per class; the reference traces 16,384 rays per
+//! point, from sample sequences of their own (an estimate is never scored against its rays).
+//!
+//! # Bounds
+//!
+//! Each bound is the measured error times 1.25 plus 0.0005 (AO) or 0.001 (per face), rounded
+//! up: just above what igloo does today, far below the issue's targets, which are checked to
+//! hold over the bounds. The measured numbers are beside each bound in [`ROWS`] and
+//! [`FACE_BOUNDS`].
+//!
+//! The reference's own noise: two references from independent samples differ by a mean
+//! |d| of 0.0009 (ground), 0.0007 (head), 0.0009 (strand), so one is within about 0.0006 of
+//! converged, 5x better than the Monte Carlo sigma bound `sqrt(AO (1 - AO) / n)` of 0.0033
+//! (Sobol sampling); the binned reference (4,096 rays per face) is within 0.001 per face.
+//!
+//! # The bounds bite
+//!
+//! [`wrong_calibration_fails_the_bounds`] checks that igloo with strands 10% too wide or 10%
+//! too narrow (relative to Embree's) fails the AO bounds of both exact rows and the per-face
+//! bounds, and that the paper's `δV = s / d` model fails the F = 256 bounds at the strengths
+//! that fit each class best (16, 32, 64: swept from 0.5 to 256 in factors of 2, it never
+//! comes within 0.025 at strand points). At the host-default row a 10% wider strand
+//! *improves* the AO (the density far field errs bright by about as much, bias +0.004 to
+//! +0.005), so there only "too narrow" is asserted to fail.
+
+#![cfg(feature = "embree")]
+
+use glam::Vec3;
+use igloo::projection::flip;
+use igloo::{
+    ambient_occlusion, BuiltinParams, BuiltinScene, Frame, HairBallParams, Layout, LayoutParams,
+    Model, Options, PointKind, Scene, ShadingPoint, Strands, Workspace,
+};
+use igloo_embree::{EmbreeScene, StrandInput};
+use rayon::prelude::*;
+use std::sync::OnceLock;
+use std::time::Instant;
+
+/// Reference rays per point for ambient occlusion.
+const REFERENCE_RAYS: u32 = 16_384;
+/// Shading points per class for ambient occlusion.
+const POINTS: usize = 96;
+/// Voxels of the density grid along the scene's longest side (the render host's).
+const DENSITY_RESOLUTION: u32 = 128;
+/// The render host's density far field: beyond this distance.
+const DENSITY_BEYOND: f32 = 0.1;
+/// Point `i` of class `c` uses the sample sequence of index `REFERENCE_SEED + c * 2^20 + i`.
+const REFERENCE_SEED: u32 = 0x4000_0000;
+/// The wrong calibrations: igloo's strand widths times these.
+const WRONG_WIDTHS: [f32; 2] = [0.9, 1.1];
+/// The paper model's strengths checked to fail (the best fits of ground, strand and head).
+const PAPER_STRENGTHS: [f32; 3] = [16.0, 32.0, 64.0];
+
+/// The point classes.
+const CLASSES: [&str; 3] = ["ground", "head", "strand"];
+
+/// The hair ball in both libraries, the points and their reference ambient occlusion.
+struct Fixture {
+    built: BuiltinScene,
+    igloo: Scene,
+    embree: EmbreeScene,
+    points: [Vec<ShadingPoint>; 3],
+    reference: [Vec<f32>; 3],
+}
+
+fn hair_ball() -> BuiltinScene {
+    BuiltinScene::new(&BuiltinParams {
+        hair: HairBallParams {
+            strands: 2000,
+            segments: 16,
+            width: 0.012,
+            opacity: 0.35,
+            ..Default::default()
+        },
+        sphere_rings: 24,
+        ground: Some(-1.9),
+    })
+}
+
+/// igloo's scene of `built` with the strand widths times `width_scale` (1: the true scene).
+fn igloo_scene(built: &BuiltinScene, width_scale: f32) -> Scene {
+    let mut strands = built.strands.clone();
+    strands.widths.iter_mut().for_each(|w| *w *= width_scale);
+    Scene::new(strands, built.triangles.clone())
+        .unwrap()
+        .with_density(DENSITY_RESOLUTION)
+}
+
+/// Ground points on a disk under the ball, head points over the sphere (both Fibonacci
+/// spirals, 1e-4 above the surface), strand points at segment midpoints spread over the hair.
+fn shading_points(strands: &Strands, n: usize) -> [Vec<ShadingPoint>; 3] {
+    let golden = 2.399_963f32;
+    let ground = (0..n)
+        .map(|i| {
+            let r = 2.2 * ((i as f32 + 0.5) / n as f32).sqrt();
+            let a = i as f32 * golden;
+            ShadingPoint::surface(Vec3::new(r * a.cos(), -1.9 + 1e-4, r * a.sin()), Vec3::Y)
+        })
+        .collect();
+    let head = (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+            let a = i as f32 * golden;
+            let r = (1.0 - z * z).sqrt();
+            let normal = Vec3::new(r * a.cos(), z, r * a.sin());
+            ShadingPoint::surface(normal * (0.98 + 1e-4), normal)
+        })
+        .collect();
+    let segs: Vec<_> = strands.segments().collect();
+    let strand = (0..n)
+        .map(|i| {
+            let (s, g) = segs[(i * 7919 + 11) % segs.len()];
+            ShadingPoint::strand((g.p0 + g.p1) * 0.5, (g.p1 - g.p0).normalize(), Some(s))
+        })
+        .collect();
+    [ground, head, strand]
+}
+
+fn embree_scene(built: &BuiltinScene) -> EmbreeScene {
+    let s = &built.strands;
+    let triangles: Vec<[Vec3; 3]> = built.triangles.iter().map(|t| t.v).collect();
+    EmbreeScene::new(
+        &StrandInput {
+            points: &s.points,
+            counts: &s.counts,
+            widths: &s.widths,
+            opacities: &s.opacities,
+        },
+        &triangles,
+    )
+    .expect("Embree scene")
+}
+
+/// The sample-sequence index of point `i` of class `class`.
+fn sample_index(class: usize, i: usize) -> u32 {
+    REFERENCE_SEED + ((class as u32) << 20) + i as u32
+}
+
+/// The own strand of a point, which does not shadow it.
+fn own_strand(p: &ShadingPoint) -> Option<u32> {
+    match p.kind {
+        PointKind::Strand { strand } => strand,
+        PointKind::Surface => None,
+    }
+}
+
+fn fixture() -> &'static Fixture {
+    static FIXTURE: OnceLock<Fixture> = OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let t = Instant::now();
+        let built = hair_ball();
+        let embree = embree_scene(&built);
+        let points = shading_points(&built.strands, POINTS);
+        let reference = [0, 1, 2].map(|c| {
+            points[c]
+                .par_iter()
+                .enumerate()
+                .map(|(i, p)| match p.kind {
+                    PointKind::Surface => {
+                        embree.surface_ao(p.position, p.axis, REFERENCE_RAYS, sample_index(c, i))
+                    }
+                    PointKind::Strand { strand } => embree.strand_ao(
+                        p.position,
+                        p.axis,
+                        REFERENCE_RAYS,
+                        sample_index(c, i),
+                        strand,
+                    ),
+                })
+                .collect::<Vec<f32>>()
+        });
+        eprintln!(
+            "reference: {} points x {REFERENCE_RAYS} rays in {:.1} s",
+            3 * POINTS,
+            t.elapsed().as_secs_f32()
+        );
+        Fixture {
+            igloo: igloo_scene(&built, 1.0),
+            built,
+            embree,
+            points,
+            reference,
+        }
+    })
+}
+
+/// igloo's ambient occlusion at every point.
+fn igloo_ao(scene: &Scene, l: &Layout, pts: &[ShadingPoint], o: &Options) -> Vec<f32> {
+    pts.par_iter()
+        .map_init(
+            || (Workspace::default(), vec![0.0; 2 * l.face_count()]),
+            |(ws, v), p| {
+                scene.visibility(l, *p, o, ws, v).unwrap();
+                ambient_occlusion(l, *p, v)
+            },
+        )
+        .collect()
+}
+
+/// Error statistics of `got` against `want`.
+#[derive(Clone, Copy, Debug)]
+struct Errors {
+    mean_abs: f32,
+    bias: f32,
+    rmse: f32,
+    p99: f32,
+}
+
+fn errors(got: &[f32], want: &[f32]) -> Errors {
+    let d: Vec<f32> = got.iter().zip(want).map(|(a, b)| a - b).collect();
+    let n = d.len() as f32;
+    let mut abs: Vec<f32> = d.iter().map(|x| x.abs()).collect();
+    abs.sort_by(f32::total_cmp);
+    Errors {
+        mean_abs: abs.iter().sum::<f32>() / n,
+        bias: d.iter().sum::<f32>() / n,
+        rmse: (d.iter().map(|x| x * x).sum::<f32>() / n).sqrt(),
+        p99: abs[((n * 0.99).ceil() as usize).clamp(1, abs.len()) - 1],
+    }
+}
+
+/// An igloo setting held to bounds on the mean absolute AO error.
+struct Row {
+    name: &'static str,
+    faces: u32,
+    density: bool,
+    /// The issue's targets: surface, strand.
+    target: [f32; 2],
+    /// Bounds: ground, head, strand.
+    bound: [f32; 3],
+}
+
+const ROWS: [Row; 3] = [
+    Row {
+        name: "F=1024 exact",
+        faces: 1024,
+        density: false,
+        target: [0.004, 0.01],
+        // Measured 0.00256, 0.00131, 0.00214 (bias +0.0026, +0.0012, +0.0021).
+        bound: [0.0037, 0.0022, 0.0032],
+    },
+    Row {
+        name: "F=256 exact",
+        faces: 256,
+        density: false,
+        target: [0.01, 0.02],
+        // Measured 0.00442, 0.00119, 0.00222 (bias +0.0044, +0.0004, +0.0021).
+        bound: [0.0061, 0.0020, 0.0033],
+    },
+    Row {
+        name: "F=256 host default (density grid beyond 0.1)",
+        faces: 256,
+        density: true,
+        target: [0.01, 0.02],
+        // Measured 0.00396, 0.00493, 0.00523 (bias +0.0038, +0.0042, +0.0050).
+        bound: [0.0055, 0.0067, 0.0071],
+    },
+];
+
+impl Row {
+    fn options(&self) -> Options {
+        Options {
+            density_beyond: self.density.then_some(DENSITY_BEYOND),
+            ..Default::default()
+        }
+    }
+
+    fn layout(&self) -> Layout {
+        Layout::new(LayoutParams::new(self.faces)).unwrap()
+    }
+
+    /// The AO errors of each class with `scene` and `opts`.
+    fn errors(&self, f: &Fixture, scene: &Scene, opts: &Options) -> [Errors; 3] {
+        let l = self.layout();
+        [0, 1, 2].map(|c| errors(&igloo_ao(scene, &l, &f.points[c], opts), &f.reference[c]))
+    }
+
+    /// The classes whose bound `e` exceeds.
+    fn failures(&self, e: &[Errors; 3]) -> Vec<&'static str> {
+        (0..3)
+            .filter(|&c| e[c].mean_abs > self.bound[c])
+            .map(|c| CLASSES[c])
+            .collect()
+    }
+}
+
+#[test]
+fn bounds_are_within_the_issue_targets() {
+    for row in &ROWS {
+        assert!(row.bound[0] <= row.target[0] && row.bound[1] <= row.target[0]);
+        assert!(row.bound[2] <= row.target[1]);
+    }
+}
+
+#[test]
+fn ambient_occlusion_matches_embree() {
+    let f = fixture();
+    for (name, r) in CLASSES.iter().zip(&f.reference) {
+        let sigma = r
+            .iter()
+            .map(|a| (a * (1.0 - a) / REFERENCE_RAYS as f32).sqrt())
+            .sum::<f32>()
+            / r.len() as f32;
+        eprintln!(
+            "{name:>6}: mean reference AO {:.3}, Monte Carlo sigma bound {sigma:.4}",
+            r.iter().sum::<f32>() / r.len() as f32,
+        );
+    }
+    for row in &ROWS {
+        let e = row.errors(f, &f.igloo, &row.options());
+        for c in 0..3 {
+            eprintln!(
+                "{}: {:>6}: mean |err| {:.5} (bound {}), bias {:+.5}, rmse {:.5}, p99 {:.5}",
+                row.name, CLASSES[c], e[c].mean_abs, row.bound[c], e[c].bias, e[c].rmse, e[c].p99
+            );
+        }
+        assert!(
+            row.failures(&e).is_empty(),
+            "{}: mean |err| {:?} exceeds the bounds {:?}",
+            row.name,
+            e.map(|x| x.mean_abs),
+            row.bound
+        );
+    }
+}
+
+/// Per-face agreement at F = 64: Embree bins 2^18 uniform rays per point (4,096 per face) into
+/// igloo's faces, found through the same frame. Measured over 8 points per class.
+const FACES: u32 = 64;
+const FACE_RAYS: u32 = 1 << 18;
+const FACE_POINTS: usize = 8;
+
+/// Per-class bounds on the per-face visibility error.
+struct FaceBound {
+    /// RMS over all faces of the class's points.
+    all: f32,
+    /// RMS over the faces no triangle covers any part of.
+    clear: f32,
+    /// Largest error of any face.
+    worst: f32,
+}
+
+/// Measured (RMS all, RMS clear, worst face): ground 0.0194, 0.0035, 0.088; head 0.0128,
+/// 0.0129, 0.117; strand 0.0152, 0.0056, 0.090. Faces partly covered by a triangle carry most
+/// of the error at ground and strand points (RMS 0.046 and 0.026 there, igloo brighter by 0.035
+/// and 0.010 on average): see the report of issue 6.
+const FACE_BOUNDS: [FaceBound; 3] = [
+    FaceBound {
+        all: 0.0253,
+        clear: 0.0054,
+        worst: 0.15,
+    },
+    FaceBound {
+        all: 0.0170,
+        clear: 0.0172,
+        worst: 0.15,
+    },
+    FaceBound {
+        all: 0.0200,
+        clear: 0.0080,
+        worst: 0.15,
+    },
+];
+
+/// The binned reference at each face point, and which faces triangles leave clear.
+struct FaceFixture {
+    reference: [Vec<Vec<f32>>; 3],
+    clear: [Vec<Vec<bool>>; 3],
+}
+
+fn face_fixture() -> &'static FaceFixture {
+    static FACE_FIXTURE: OnceLock<FaceFixture> = OnceLock::new();
+    FACE_FIXTURE.get_or_init(|| {
+        let f = fixture();
+        let t = Instant::now();
+        let l = Layout::new(LayoutParams::new(FACES)).unwrap();
+        let o = Options::default();
+        let triangles_only = Scene::new(Strands::default(), f.built.triangles.clone()).unwrap();
+        let mut reference: [Vec<Vec<f32>>; 3] = Default::default();
+        let mut clear: [Vec<Vec<bool>>; 3] = Default::default();
+        for c in 0..3 {
+            (reference[c], clear[c]) = f.points[c][..FACE_POINTS]
+                .par_iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let h = p.hemispheres();
+                    let n = h * FACES as usize;
+                    let frame = Frame::new(p.position, p.axis, o.seed, o.rotate_frame);
+                    let face_of = |d: Vec3| {
+                        let loc = frame.to_local(d);
+                        if loc.z >= 0.0 {
+                            l.face_of_direction(loc)
+                        } else {
+                            FACES as usize + l.face_of_direction(flip(loc))
+                        }
+                    };
+                    let want = f.embree.binned_visibility(
+                        p.position,
+                        p.axis,
+                        h == 2,
+                        FACE_RAYS,
+                        sample_index(c, i),
+                        own_strand(p),
+                        &face_of,
+                        n,
+                    );
+                    let mut tri = vec![0.0; n];
+                    triangles_only
+                        .visibility(&l, *p, &o, &mut Workspace::default(), &mut tri)
+                        .unwrap();
+                    (want, tri.iter().map(|&v| v >= 1.0).collect())
+                })
+                .unzip();
+        }
+        eprintln!(
+            "binned reference: {} points x {FACE_RAYS} rays in {:.1} s",
+            3 * FACE_POINTS,
+            t.elapsed().as_secs_f32()
+        );
+        FaceFixture { reference, clear }
+    })
+}
+
+/// Per class: (RMS over all faces, RMS over clear faces, worst face) of `scene` with `opts`.
+fn face_errors(scene: &Scene, opts: &Options) -> [(f32, f32, f32); 3] {
+    let f = fixture();
+    let ff = face_fixture();
+    let l = Layout::new(LayoutParams::new(FACES)).unwrap();
+    [0, 1, 2].map(|c| {
+        let (mut all, mut n_all, mut clear, mut n_clear, mut worst) =
+            (0.0f64, 0, 0.0f64, 0, 0.0f32);
+        for (i, p) in f.points[c][..FACE_POINTS].iter().enumerate() {
+            let mut v = vec![0.0; p.hemispheres() * FACES as usize];
+            scene
+                .visibility(&l, *p, opts, &mut Workspace::default(), &mut v)
+                .unwrap();
+            for ((a, b), &is_clear) in v.iter().zip(&ff.reference[c][i]).zip(&ff.clear[c][i]) {
+                let d = (a - b) as f64;
+                all += d * d;
+                n_all += 1;
+                if is_clear {
+                    clear += d * d;
+                    n_clear += 1;
+                }
+                worst = worst.max(d.abs() as f32);
+            }
+        }
+        (
+            (all / n_all as f64).sqrt() as f32,
+            (clear / n_clear.max(1) as f64).sqrt() as f32,
+            worst,
+        )
+    })
+}
+
+/// The classes whose face bounds `e` exceeds.
+fn face_failures(e: &[(f32, f32, f32); 3]) -> Vec<&'static str> {
+    (0..3)
+        .filter(|&c| {
+            let b = &FACE_BOUNDS[c];
+            e[c].0 > b.all || e[c].1 > b.clear || e[c].2 > b.worst
+        })
+        .map(|c| CLASSES[c])
+        .collect()
+}
+
+#[test]
+fn face_visibility_matches_embree() {
+    let f = fixture();
+    let e = face_errors(&f.igloo, &Options::default());
+    for c in 0..3 {
+        let b = &FACE_BOUNDS[c];
+        eprintln!(
+            "F={FACES} {:>6}: per-face rms {:.4} (bound {}), clear faces {:.4} ({}), worst face {:.4} ({})",
+            CLASSES[c], e[c].0, b.all, e[c].1, b.clear, e[c].2, b.worst
+        );
+    }
+    assert!(
+        face_failures(&e).is_empty(),
+        "per-face errors {e:?} exceed the bounds"
+    );
+}
+
+#[test]
+fn wrong_calibration_fails_the_bounds() {
+    let f = fixture();
+    for scale in WRONG_WIDTHS {
+        let wrong = igloo_scene(&f.built, scale);
+        for row in &ROWS {
+            let e = row.errors(f, &wrong, &row.options());
+            let failed = row.failures(&e);
+            eprintln!(
+                "widths x{scale}, {}: mean |err| {:.5} {:.5} {:.5}, bias {:+.5} {:+.5} {:+.5}: fails {failed:?}",
+                row.name, e[0].mean_abs, e[1].mean_abs, e[2].mean_abs, e[0].bias, e[1].bias, e[2].bias
+            );
+            // Wider strands offset the density far field's brightening (see the module docs).
+            if !(row.density && scale > 1.0) {
+                assert!(
+                    !failed.is_empty(),
+                    "{}: strand widths x{scale} pass the bounds: {:?}",
+                    row.name,
+                    e.map(|x| x.mean_abs)
+                );
+            }
+        }
+        let e = face_errors(&wrong, &Options::default());
+        let failed = face_failures(&e);
+        eprintln!("widths x{scale}, per face: {e:?}: fails {failed:?}");
+        assert!(
+            !failed.is_empty(),
+            "strand widths x{scale} pass the per-face bounds: {e:?}"
+        );
+    }
+    let row = &ROWS[1];
+    for strength in PAPER_STRENGTHS {
+        let o = Options {
+            model: Model::Paper { strength },
+            ..row.options()
+        };
+        let e = row.errors(f, &f.igloo, &o);
+        let failed = row.failures(&e);
+        eprintln!(
+            "paper model s={strength}, {}: mean |err| {:.5} {:.5} {:.5}: fails {failed:?}",
+            row.name, e[0].mean_abs, e[1].mean_abs, e[2].mean_abs
+        );
+        assert!(
+            !failed.is_empty(),
+            "the paper model at strength {strength} passes the {} bounds",
+            row.name
+        );
+        let e = face_errors(&f.igloo, &o);
+        assert!(
+            !face_failures(&e).is_empty(),
+            "the paper model at strength {strength} passes the per-face bounds: {e:?}"
+        );
+    }
+}

@@ -33,9 +33,10 @@ impl Node {
     /// The largest value of `axis · (x - p)` over the box.
     #[inline]
     pub fn max_height(&self, p: Vec3, axis: Vec3) -> f32 {
-        let c = (self.min + self.max) * 0.5 - p;
-        let e = (self.max - self.min) * 0.5;
-        axis.dot(c) + axis.abs().dot(e)
+        // The farthest corner directly: centre plus extent cancels catastrophically for a box
+        // far wider than the distances that matter (a vertex 1e9 away culled everything).
+        let corner = Vec3::select(axis.cmpgt(Vec3::ZERO), self.max, self.min);
+        axis.dot(corner - p)
     }
 }
 

@@ -61,11 +61,14 @@ impl DensityGrid {
         for seg in segments {
             let d = seg.p1 - seg.p0;
             let len = d.length();
-            if !(len > 0.0) {
+            // A finite segment can still be too long for f32 (its length overflows): it has no
+            // meaningful density, and its step count would never end.
+            if !(len > 0.0 && len.is_finite()) {
                 continue;
             }
             let t = outer(d / len);
-            let steps = ((2.0 * len / voxel).ceil() as usize).max(1);
+            let max_steps = 2 * (dims.x + dims.y + dims.z) as usize;
+            let steps = ((2.0 * len / voxel).ceil() as usize).clamp(1, max_steps);
             let mass = seg.opacity * seg.width * len / steps as f32;
             for k in 0..steps {
                 let p = seg.p0 + d * ((k as f32 + 0.5) / steps as f32);

@@ -435,14 +435,10 @@ fuzz_target!(|data: &[u8]| {
         if o.far_field != 0.0 || density {
             continue;
         }
-        let far = |v: &IglooVec3| {
-            [v.x, v.y, v.z]
-                .iter()
-                .any(|c| c.abs() > KNOWN_OPEN_SCENE_EXTENT)
-        };
-        let huge = strands.as_ref().is_some_and(|s| s.points.iter().any(far))
-            || meshes.iter().any(|m| m.vertices.iter().any(far));
-        if huge && !strict() {
+        // Even coverage depends on the order segments come in: `Query::line` and `Query::splat`
+        // skip faces whose running visibility is already <= 0, which earlier segments can cause
+        // (fuzz/open/scene_visibility/*_depends_on_segment_order).
+        if o.flags & IGLOO_COVERAGE_EVEN != 0 && !strict() {
             continue;
         }
         let reference = reference(

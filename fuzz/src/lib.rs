@@ -462,7 +462,7 @@ impl<T: Copy + PartialEq + std::fmt::Debug> OutBuf<T> {
 /// Whether `IGLOO_FUZZ_STRICT` is set. Without it the targets steer around the bugs listed in
 /// fuzz/README.md, "Known open findings" (inputs in fuzz/open/), so that a run goes on looking
 /// for new ones instead of finding those again: coordinates stay within [`KNOWN_OPEN_MAX`],
-/// a scene reaching beyond [`KNOWN_OPEN_SCENE_EXTENT`] is not compared with the brute force,
+/// a scene queried with even coverage is not compared with the brute force,
 /// glTF files whose POSITION names no accessor are skipped, and directions get a loose
 /// tolerance. With it every check is the header's word. `.ci/fuzz` replays fuzz/open/ strict.
 /// Remove each guard when its bug is fixed.
@@ -472,14 +472,10 @@ pub fn strict() -> bool {
 }
 
 /// Largest coordinate magnitude the decoder produces unless [`strict`]: a segment longer than
-/// about 1.8e19 (the square root of `f32::MAX`) has an infinite `length()`, which hangs
-/// `DensityGrid::new` and turns paper-model visibility into NaN (fuzz/open/).
+/// about 1.8e19 (the square root of `f32::MAX`) has an infinite `length()`, which turns
+/// paper-model visibility into NaN
+/// (fuzz/open/visibility/nan_paper_strength_0_overlong_segment).
 pub const KNOWN_OPEN_MAX: f32 = 1e18;
-
-/// Unless [`strict`], a scene with a coordinate beyond this is not compared with the brute
-/// force: `Node::max_height` cancels catastrophically for boxes that large and culls the whole
-/// hierarchy for surface points (fuzz/open/scene_visibility/far_vertex_culls_whole_scene).
-pub const KNOWN_OPEN_SCENE_EXTENT: f32 = 1e5;
 
 /// How far from 1 a returned direction's length may be. The header promises unit directions,
 /// but the library accepts normals within 1e-3 of unit length and builds the point's frame from

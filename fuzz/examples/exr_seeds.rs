@@ -89,10 +89,18 @@ fn main() {
     let channels = AnyChannels::sort(smallvec::smallvec![
         AnyChannel::new("R", FlatSamples::U32((0..n as u32).collect())),
         AnyChannel::new("G", FlatSamples::F16(vec![f16::from_f32(0.25); n])),
-        AnyChannel::new("B", FlatSamples::F32((0..n).map(|i| i as f32 * 0.1).collect())),
+        AnyChannel::new(
+            "B",
+            FlatSamples::F32((0..n).map(|i| i as f32 * 0.1).collect())
+        ),
         AnyChannel::new("Z", FlatSamples::F32(vec![-1.0; n])),
     ]);
-    let layer = Layer::new((w, h), LayerAttributes::named("mixed"), Encoding::UNCOMPRESSED, channels);
+    let layer = Layer::new(
+        (w, h),
+        LayerAttributes::named("mixed"),
+        Encoding::UNCOMPRESSED,
+        channels,
+    );
     Image::from_layer(layer)
         .write()
         .non_parallel()
@@ -119,15 +127,19 @@ fn main() {
             AnyChannel::new("B", FlatSamples::F32(vec![-3.0; n])),
         ]),
     );
-    Image::from_layers(ImageAttributes::new(IntegerBounds::from_dimensions((w, h))), smallvec::smallvec![depth, color])
-        .write()
-        .non_parallel()
-        .to_file(dir.join("two_layers.exr"))
-        .unwrap();
+    Image::from_layers(
+        ImageAttributes::new(IntegerBounds::from_dimensions((w, h))),
+        smallvec::smallvec![depth, color],
+    )
+    .write()
+    .non_parallel()
+    .to_file(dir.join("two_layers.exr"))
+    .unwrap();
 
     // Mip maps, tiled (the loader reads the largest level).
     let levels = |v: f32| {
-        let sizes: Vec<_> = exr::meta::mip_map_levels(exr::math::RoundingMode::Down, Vec2(8, 8)).collect();
+        let sizes: Vec<_> =
+            exr::meta::mip_map_levels(exr::math::RoundingMode::Down, Vec2(8, 8)).collect();
         Levels::Mip {
             level_data: sizes
                 .iter()

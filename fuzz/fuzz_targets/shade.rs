@@ -132,7 +132,8 @@ fn lighting_op(input: &mut Input, l: *mut IglooLighting) -> (IglooStatus, bool) 
                 };
                 let color = input.color();
                 let intensity = input.float_in(0.0, 10.0);
-                let s = igloo_lighting_add_rect(l, center, half_u, half_v, normal, color, intensity);
+                let s =
+                    igloo_lighting_add_rect(l, center, half_u, half_v, normal, color, intensity);
                 (s, true)
             }
             4 => {
@@ -188,8 +189,14 @@ fn material(input: &mut Input) -> Option<IglooMaterial> {
     // SAFETY: `m` is writable.
     let status = unsafe { igloo_material_default(kind, &mut m) };
     if !check_status(status, "igloo_material_default") {
-        assert!(!(1..=3).contains(&kind), "igloo_material_default({kind}) failed");
-        assert_eq!(m.size, 0, "igloo_material_default wrote its output on failure");
+        assert!(
+            !(1..=3).contains(&kind),
+            "igloo_material_default({kind}) failed"
+        );
+        assert_eq!(
+            m.size, 0,
+            "igloo_material_default wrote its output on failure"
+        );
         if input.u8() % 4 != 0 {
             return None;
         }
@@ -298,11 +305,17 @@ fuzz_target!(|data: &[u8]| {
                 )
             };
             if !check_status(status, "igloo_shade") {
-                assert_eq!(radiance, SENTINEL_VEC3, "igloo_shade failed but wrote its output");
+                assert_eq!(
+                    radiance, SENTINEL_VEC3,
+                    "igloo_shade failed but wrote its output"
+                );
                 return None;
             }
             assert!(!null_out && !layout_ptr.is_null() && mat.is_some());
-            assert_eq!(vis_len, need, "igloo_shade took {vis_len} values for {need} faces");
+            assert_eq!(
+                vis_len, need,
+                "igloo_shade took {vis_len} values for {need} faces"
+            );
             let r = [radiance.x, radiance.y, radiance.z];
             assert!(
                 r.iter().all(|c| c.is_finite() && *c >= 0.0),
@@ -310,20 +323,28 @@ fuzz_target!(|data: &[u8]| {
             );
             Some(r)
         };
-        let Some(r) = shade(vis_ptr, vis_len) else { continue };
+        let Some(r) = shade(vis_ptr, vis_len) else {
+            continue;
+        };
         assert!(
             visibility.iter().all(|v| (0.0..=1.0).contains(v)),
             "igloo_shade accepted visibility outside [0, 1]"
         );
         let again = shade(vis_ptr, vis_len).expect("igloo_shade failed the second time");
-        assert!(same_bits(&r, &again), "igloo_shade is not deterministic: {r:?} {again:?}");
+        assert!(
+            same_bits(&r, &again),
+            "igloo_shade is not deterministic: {r:?} {again:?}"
+        );
 
         // Every face blocked: nothing arrives. Every face open: at least as much as any
         // visibility lets through.
         let blocked = vec![0.0f32; need];
         let open = vec![1.0f32; need];
         let dark = shade(blocked.as_ptr(), need).expect("igloo_shade refused zero visibility");
-        assert!(dark.iter().all(|&c| c == 0.0), "every face blocked, but radiance {dark:?}");
+        assert!(
+            dark.iter().all(|&c| c == 0.0),
+            "every face blocked, but radiance {dark:?}"
+        );
         let bright = shade(open.as_ptr(), need).expect("igloo_shade refused full visibility");
         for c in 0..3 {
             let tolerance = 1e-4 * bright[c].max(r[c]) + 1e-30;

@@ -88,18 +88,12 @@ impl<'a> Input<'a> {
         }
     }
 
-    /// Any float: raw bits (NaN payloads and all), an edge value, or a small number. Finite
-    /// values are kept within [`KNOWN_OPEN_MAX`] unless [`strict`].
+    /// Any float: raw bits (NaN payloads and all), an edge value, or a small number.
     pub fn float(&mut self) -> f32 {
-        let x = match self.u8() % 8 {
+        match self.u8() % 8 {
             0 => f32::from_bits(self.u32()),
             1 => SPECIAL_FLOATS[self.below(SPECIAL_FLOATS.len() as u32) as usize],
             _ => f32::from(self.u16() as i16) / 256.0,
-        };
-        if x.is_finite() && !strict() {
-            x.clamp(-KNOWN_OPEN_MAX, KNOWN_OPEN_MAX)
-        } else {
-            x
         }
     }
 
@@ -299,7 +293,10 @@ pub fn check_status(status: IglooStatus, what: &str) -> bool {
         "{what}: a panic was caught at the C boundary: {message}"
     );
     if status == IglooStatus::IglooOk {
-        assert!(message.is_empty(), "{what}: IGLOO_OK but the message is {message:?}");
+        assert!(
+            message.is_empty(),
+            "{what}: IGLOO_OK but the message is {message:?}"
+        );
         true
     } else {
         assert!(!message.is_empty(), "{what}: {status:?} without a message");
@@ -326,7 +323,10 @@ impl Layout {
             assert_eq!(n, faces, "igloo_layout_face_count");
             Some(Layout(out))
         } else {
-            assert!(out.is_null(), "igloo_layout_new wrote its output on failure");
+            assert!(
+                out.is_null(),
+                "igloo_layout_new wrote its output on failure"
+            );
             assert!(
                 faces == 0 || faces > IGLOO_MAX_FACES || (rings != 0 && rings >= faces),
                 "igloo_layout_new refused {faces} faces and {rings} rings: {}",
@@ -461,8 +461,10 @@ impl<T: Copy + PartialEq + std::fmt::Debug> OutBuf<T> {
 
 /// Whether `IGLOO_FUZZ_STRICT` is set. Without it the targets steer around the bugs listed in
 /// fuzz/README.md, "Known open findings" (inputs in fuzz/open/), so that a run goes on looking
-/// for new ones instead of finding those again: coordinates stay within [`KNOWN_OPEN_MAX`],
-/// a scene queried with even coverage is not compared with the brute force,
+/// for new ones instead of finding those again: no visibility is asked of segments with a
+/// coordinate beyond [`KNOWN_OPEN_MAX`],
+/// a scene queried with even coverage, or with a finite `max_distance` and a strand beyond
+/// [`KNOWN_OPEN_CLIP_EXTENT`], is not compared with the brute force,
 /// glTF files whose POSITION names no accessor are skipped, and directions get a loose
 /// tolerance. With it every check is the header's word. `.ci/fuzz` replays fuzz/open/ strict.
 /// Remove each guard when its bug is fixed.
@@ -471,11 +473,24 @@ pub fn strict() -> bool {
     *STRICT.get_or_init(|| std::env::var_os("IGLOO_FUZZ_STRICT").is_some())
 }
 
-/// Largest coordinate magnitude the decoder produces unless [`strict`]: a segment longer than
-/// about 1.8e19 (the square root of `f32::MAX`) has an infinite `length()`, which turns
-/// paper-model visibility into NaN
+/// Unless [`strict`], the visibility queries are skipped for segments or strands with a finite
+/// coordinate beyond this: a segment longer than about 1.8e19 (the square root of `f32::MAX`)
+/// has an infinite `length()`, which turns paper-model visibility into NaN
 /// (fuzz/open/visibility/nan_paper_strength_0_overlong_segment).
 pub const KNOWN_OPEN_MAX: f32 = 1e18;
+
+/// Whether any coordinate of `points` is beyond [`KNOWN_OPEN_MAX`] (and [`strict`] is off).
+pub fn known_open_overlong<'a>(points: impl IntoIterator<Item = &'a IglooVec3>) -> bool {
+    !strict()
+        && points
+            .into_iter()
+            .any(|p| [p.x, p.y, p.z].iter().any(|c| c.abs() > KNOWN_OPEN_MAX))
+}
+
+/// Unless [`strict`], a scene with a strand coordinate beyond this is not compared with the brute
+/// force when `max_distance` is finite: the brute force's f32 clip to the sphere misplaces pieces
+/// of very long segments (fuzz/open/scene_visibility/clip_to_sphere_overlong_segment).
+pub const KNOWN_OPEN_CLIP_EXTENT: f32 = 1e4;
 
 /// How far from 1 a returned direction's length may be. The header promises unit directions,
 /// but the library accepts normals within 1e-3 of unit length and builds the point's frame from
@@ -543,8 +558,14 @@ pub fn check_scene(d: &igloo::io::SceneDescription, limits: &igloo::io::LoadLimi
     if let Err(e) = s.validate() {
         panic!("{what}: the loader returned strands that do not validate: {e:?}");
     }
-    assert!(s.counts.len() <= limits.max_strands, "{what}: too many strands");
-    assert!(s.points.len() <= limits.max_points, "{what}: too many points");
+    assert!(
+        s.counts.len() <= limits.max_strands,
+        "{what}: too many strands"
+    );
+    assert!(
+        s.points.len() <= limits.max_points,
+        "{what}: too many points"
+    );
     assert!(
         d.strand_colors.is_empty() || d.strand_colors.len() == s.points.len(),
         "{what}: {} strand colours for {} points",
@@ -558,7 +579,11 @@ pub fn check_scene(d: &igloo::io::SceneDescription, limits: &igloo::io::LoadLimi
     for m in &d.meshes {
         triangles += m.triangles.len();
         for p in &m.positions {
-            assert!(p.is_finite(), "{what}: mesh {:?} vertex {p} is not finite", m.name);
+            assert!(
+                p.is_finite(),
+                "{what}: mesh {:?} vertex {p} is not finite",
+                m.name
+            );
         }
         for t in &m.triangles {
             for &i in t {
@@ -583,18 +608,37 @@ pub fn check_scene(d: &igloo::io::SceneDescription, limits: &igloo::io::LoadLimi
                 m.name
             );
         }
-        assert!(m.color.is_finite(), "{what}: mesh colour {} is not finite", m.color);
+        assert!(
+            m.color.is_finite(),
+            "{what}: mesh colour {} is not finite",
+            m.color
+        );
     }
-    assert!(triangles <= limits.max_triangles, "{what}: too many triangles");
+    assert!(
+        triangles <= limits.max_triangles,
+        "{what}: too many triangles"
+    );
     for c in &d.cameras {
-        assert!(c.to_world.is_finite(), "{what}: camera {:?} transform", c.name);
+        assert!(
+            c.to_world.is_finite(),
+            "{what}: camera {:?} transform",
+            c.name
+        );
         for fov in [c.horizontal_fov, c.vertical_fov].into_iter().flatten() {
             assert!(fov.is_finite(), "{what}: camera {:?} fov {fov}", c.name);
         }
     }
     for l in &d.lights {
-        assert!(l.to_world.is_finite(), "{what}: light {:?} transform", l.name);
-        assert!(l.radiance.is_finite(), "{what}: light {:?} radiance", l.name);
+        assert!(
+            l.to_world.is_finite(),
+            "{what}: light {:?} transform",
+            l.name
+        );
+        assert!(
+            l.radiance.is_finite(),
+            "{what}: light {:?} radiance",
+            l.name
+        );
     }
     if let Some(m) = d.meters_per_unit {
         assert!(m.is_finite() && m > 0.0, "{what}: meters_per_unit {m}");
@@ -610,7 +654,13 @@ pub fn check_scene(d: &igloo::io::SceneDescription, limits: &igloo::io::LoadLimi
 #[track_caller]
 pub fn check_image(img: &igloo::io::Image, limits: &igloo::io::LoadLimits, what: &str) {
     let n = img.width as usize * img.height as usize;
-    assert_eq!(img.pixels.len(), n, "{what}: {}x{} image", img.width, img.height);
+    assert_eq!(
+        img.pixels.len(),
+        n,
+        "{what}: {}x{} image",
+        img.width,
+        img.height
+    );
     assert!(n <= limits.max_pixels, "{what}: {n} pixels");
     for (i, p) in img.pixels.iter().enumerate() {
         for &c in p {

@@ -712,7 +712,7 @@ fn run(args: &Args) -> Result<(), Failure> {
     let layout = Layout::new(LayoutParams::new(args.faces))
         .map_err(|e| BadArgument(format!("`--faces {}`: {e}", args.faces)))?;
     let desc = setup::load_scene(args.scene.as_deref(), args.hair_opacity).map_err(Failed)?;
-    let mut warnings = std::mem::take(&mut desc.warnings.clone());
+    let mut warnings = desc.warnings.clone();
     let lighting =
         setup::lighting(&args.lighting, &desc, args.faces, &mut warnings).map_err(Failed)?;
     for w in &warnings {

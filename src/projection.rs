@@ -27,11 +27,13 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// A frame with `z = normal` (unit) whose azimuth is hashed from `point` and `seed`;
-    /// `rotate = false` keeps the canonical orientation.
+    /// A frame with `z = normal` whose azimuth is hashed from `point` and `seed`;
+    /// `rotate = false` keeps the canonical orientation. `normal` is normalised here: the API
+    /// accepts normals within a tolerance of unit length, and the basis below is orthonormal
+    /// only for a unit `z`.
     pub fn new(point: Vec3, normal: Vec3, seed: u32, rotate: bool) -> Frame {
         // Branchless orthonormal basis (Duff et al. 2017).
-        let n = normal;
+        let n = normal.normalize();
         let sign = 1.0f32.copysign(n.z);
         let a = -1.0 / (sign + n.z);
         let b = n.x * n.y * a;

@@ -527,7 +527,9 @@ impl<'a> Query<'a> {
         }
         let axis = b - a;
         let len = axis.length();
-        if !(len > 0.0) {
+        // A segment whose length overflows f32 (coordinates beyond ~1e19) has no direction to
+        // project; it is skipped, as the density grid skips it.
+        if !(len > 0.0 && len.is_finite()) {
             return;
         }
         if self.is_surface() && a.z <= 0.0 && b.z <= 0.0 {
@@ -605,8 +607,11 @@ impl<'a> Query<'a> {
                 let omega = width * (sin_psi(y) - sin_psi(x)).abs() as f32;
                 total += omega;
                 let f = base + face;
-                if self.ws.vis[f] <= 0.0 {
-                    return; // already blocked by triangles
+                // Faces the triangles block need nothing more. (The triangles' coverage, not the
+                // running visibility: that also holds earlier segments, and testing it would
+                // make even coverage depend on the order the segments come in.)
+                if self.ws.tri_cov[f] >= 1.0 {
+                    return;
                 }
                 if hide && self.ws.head[f] != NONE {
                     let m = (x + y) * 0.5;
@@ -693,8 +698,8 @@ impl<'a> Query<'a> {
             };
             let m = project(s);
             let f = hemi * self.faces + self.layout.face_at_plane(m.x, m.y);
-            // Faces the triangles already block need nothing more.
-            if self.ws.vis[f] <= 0.0 {
+            // Faces the triangles block need nothing more (as in `line`).
+            if self.ws.tri_cov[f] >= 1.0 {
                 continue;
             }
             if self.opts.occluders_hide_strands
@@ -747,8 +752,14 @@ impl<'a> Query<'a> {
                 }
                 Model::Paper { strength } => {
                     if omega_all > 0.0 {
-                        let dv = strength * seg.opacity * seg.width * len / dist.max(1e-30);
-                        self.ws.vis[f] -= weight * dv * cov / omega_all;
+                        // In f64 and capped: `s / d` of a long segment seen from close by may
+                        // pass f32's range, and an infinite `dv` times a zero share is NaN.
+                        let dv =
+                            (strength as f64 * seg.opacity as f64 * seg.width as f64 * len as f64
+                                / dist.max(1e-30) as f64)
+                                .min(f32::MAX as f64) as f32;
+                        let share = cov / omega_all;
+                        self.ws.vis[f] -= dv * share * weight;
                     }
                 }
             }
@@ -814,7 +825,9 @@ impl<'a> Query<'a> {
     pub(crate) fn finish(self, out: &mut [f32]) -> Stats {
         for ((o, &v), &t) in out.iter_mut().zip(&self.ws.vis).zip(&self.ws.tau) {
             let v = if t > 0.0 { v * (-t).exp() } else { v };
-            *o = v.clamp(0.0, 1.0);
+            debug_assert!(!v.is_nan(), "NaN visibility");
+            // `max` before `min`: a NaN (which no input should produce) comes out 0, never NaN.
+            *o = v.max(0.0).min(1.0);
         }
         self.stats
     }
@@ -843,19 +856,22 @@ pub(crate) fn clip_polygon_above(tri: [Vec3; 3]) -> Option<Polygon> {
 }
 
 /// Clip a segment to the ball of radius `r` around the origin.
+///
+/// In f64: the discriminant's products overflow f32 once `|a| |b - a|` passes ~1.8e19, and a
+/// NaN discriminant would keep the whole segment.
 fn clip_to_sphere(a: Vec3, b: Vec3, r: f32) -> Option<(Vec3, Vec3)> {
-    let d = b - a;
-    let (aa, ad, dd) = (a.dot(a), a.dot(d), d.dot(d));
+    let (a64, d) = (a.as_dvec3(), (b.as_dvec3() - a.as_dvec3()));
+    let (aa, ad, dd, rr) = (a64.dot(a64), a64.dot(d), d.dot(d), r as f64 * r as f64);
     if dd == 0.0 {
-        return (aa <= r * r).then_some((a, b));
+        return (aa <= rr).then_some((a, b));
     }
-    let disc = ad * ad - dd * (aa - r * r);
-    if disc <= 0.0 {
+    let disc = ad * ad - dd * (aa - rr);
+    if !(disc > 0.0) || !disc.is_finite() {
         return None;
     }
     let s = disc.sqrt();
     let (t0, t1) = (((-ad - s) / dd).max(0.0), ((-ad + s) / dd).min(1.0));
-    (t1 > t0).then(|| (a + d * t0, a + d * t1))
+    (t1 > t0).then(|| ((a64 + d * t0).as_vec3(), (a64 + d * t1).as_vec3()))
 }
 
 /// The point of triangle `abc` closest to the origin (Ericson, Real-Time Collision Detection 5.1.5).

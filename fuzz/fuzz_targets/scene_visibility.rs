@@ -362,12 +362,6 @@ fuzz_target!(|data: &[u8]| {
         );
     }
 
-    if strands
-        .as_ref()
-        .is_some_and(|s| known_open_overlong(&s.points))
-    {
-        return;
-    }
     let layout_params = (input.face_count().min(512), input.rings());
     let layout = Layout::new(layout_params.0, layout_params.1);
     let Some(layout) = layout else { return };
@@ -455,24 +449,6 @@ fuzz_target!(|data: &[u8]| {
         let density = o.density_beyond != 0.0
             && o.size as usize == std::mem::size_of::<IglooVisibilityOptions>();
         if o.far_field != 0.0 || density {
-            continue;
-        }
-        // With a finite max_distance the brute force clips each segment to the sphere in f32,
-        // which goes wrong for a segment far longer than the radius: a piece 100 units away
-        // shades a face (fuzz/open/scene_visibility/clip_to_sphere_overlong_segment).
-        let far = |v: &IglooVec3| {
-            [v.x, v.y, v.z]
-                .iter()
-                .any(|c| c.abs() > KNOWN_OPEN_CLIP_EXTENT)
-        };
-        let long = strands.as_ref().is_some_and(|s| s.points.iter().any(far));
-        if long && o.max_distance.is_finite() && !strict() {
-            continue;
-        }
-        // Even coverage depends on the order segments come in: `Query::line` and `Query::splat`
-        // skip faces whose running visibility is already <= 0, which earlier segments can cause
-        // (fuzz/open/scene_visibility/*_depends_on_segment_order).
-        if o.flags & IGLOO_COVERAGE_EVEN != 0 && !strict() {
             continue;
         }
         let reference = reference(

@@ -117,11 +117,6 @@ fuzz_target!(|data: &[u8]| {
         1 => Segs::Huge(vec![segment(&mut input)], input.huge_count()),
         _ => Segs::Real((0..n).map(|_| segment(&mut input)).collect()),
     };
-    let endpoints = |v: &[IglooSegment]| v.iter().flat_map(|s| [s.p0, s.p1]).collect::<Vec<_>>();
-    match &segs {
-        Segs::Real(v) | Segs::Huge(v, _) if known_open_overlong(&endpoints(v)) => return,
-        _ => {}
-    }
     let need = layout.as_ref().map_or(0, |l| l.face_count()) * hemispheres(&options);
     let out = OutLen::decode(&mut input, need);
     let want_directions = input.bool();

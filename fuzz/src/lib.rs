@@ -461,49 +461,16 @@ impl<T: Copy + PartialEq + std::fmt::Debug> OutBuf<T> {
 
 /// Whether `IGLOO_FUZZ_STRICT` is set. Without it the targets steer around the bugs listed in
 /// fuzz/README.md, "Known open findings" (inputs in fuzz/open/), so that a run goes on looking
-/// for new ones instead of finding those again: no visibility is asked of segments with a
-/// coordinate beyond [`KNOWN_OPEN_MAX`],
-/// a scene queried with even coverage, or with a finite `max_distance` and a strand beyond
-/// [`KNOWN_OPEN_CLIP_EXTENT`], is not compared with the brute force,
-/// glTF files whose POSITION names no accessor are skipped, and directions get a loose
-/// tolerance. With it every check is the header's word. `.ci/fuzz` replays fuzz/open/ strict.
-/// Remove each guard when its bug is fixed.
+/// for new ones instead of finding those again (none does at present). With it every check is
+/// the header's word. `.ci/fuzz` replays fuzz/open/ strict. Remove each guard when its bug is
+/// fixed.
 pub fn strict() -> bool {
     static STRICT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *STRICT.get_or_init(|| std::env::var_os("IGLOO_FUZZ_STRICT").is_some())
 }
 
-/// Unless [`strict`], the visibility queries are skipped for segments or strands with a finite
-/// coordinate beyond this: a segment longer than about 1.8e19 (the square root of `f32::MAX`)
-/// has an infinite `length()`, which turns paper-model visibility into NaN
-/// (fuzz/open/visibility/nan_paper_strength_0_overlong_segment).
-pub const KNOWN_OPEN_MAX: f32 = 1e18;
-
-/// Whether any coordinate of `points` is beyond [`KNOWN_OPEN_MAX`] (and [`strict`] is off).
-pub fn known_open_overlong<'a>(points: impl IntoIterator<Item = &'a IglooVec3>) -> bool {
-    !strict()
-        && points
-            .into_iter()
-            .any(|p| [p.x, p.y, p.z].iter().any(|c| c.abs() > KNOWN_OPEN_MAX))
-}
-
-/// Unless [`strict`], a scene with a strand coordinate beyond this is not compared with the brute
-/// force when `max_distance` is finite: the brute force's f32 clip to the sphere misplaces pieces
-/// of very long segments (fuzz/open/scene_visibility/clip_to_sphere_overlong_segment).
-pub const KNOWN_OPEN_CLIP_EXTENT: f32 = 1e4;
-
-/// How far from 1 a returned direction's length may be. The header promises unit directions,
-/// but the library accepts normals within 1e-3 of unit length and builds the point's frame from
-/// them unnormalised (`Frame::new`, src/projection.rs), so its directions are off by about as
-/// much (fuzz/README.md, "Known open findings"): 1e-2 unless [`strict`], 1e-5 then. Make 1e-5
-/// the only value once that is fixed.
-pub fn direction_tolerance() -> f32 {
-    if strict() {
-        1e-5
-    } else {
-        1e-2
-    }
-}
+/// How far from 1 a returned direction's length may be (the header promises unit directions).
+pub const DIRECTION_TOLERANCE: f32 = 1e-5;
 
 /// Checks a visibility result: `values` in [0, 1] (finite), directions unit and finite.
 #[track_caller]
@@ -517,7 +484,7 @@ pub fn check_visibility(values: &[f32], directions: &[IglooVec3], what: &str) {
     for (i, d) in directions.iter().enumerate() {
         let l = (d.x * d.x + d.y * d.y + d.z * d.z).sqrt();
         assert!(
-            l.is_finite() && (l - 1.0).abs() < direction_tolerance(),
+            l.is_finite() && (l - 1.0).abs() < DIRECTION_TOLERANCE,
             "{what}: direction[{i}] = {d:?} is not a unit vector"
         );
     }

@@ -241,8 +241,12 @@ impl Polygon {
         (b - a) - sign * (f(b) - fa)
     }
 
-    /// Azimuths in `(a, b)` where edge `e`'s line crosses the circle of radius `r`.
+    /// Azimuths in `[a, b]` where edge `e`'s line crosses the circle of radius `r`. A crossing
+    /// within rounding of either end is kept, clamped to it: an edge that runs (nearly) through
+    /// the origin crosses every circle at the azimuth of its corners, which bound the range, and
+    /// the corners' azimuths come from their f32 projections (good to about 1e-7).
     fn circle_crossings(&self, e: usize, r: f64, a: f64, b: f64, out: &mut Cuts) {
+        const TOLERANCE: f64 = 1e-6;
         let c = self.planes[e].1;
         let d = c.abs();
         if d >= r || r.is_infinite() {
@@ -251,10 +255,12 @@ impl Polygon {
         let alpha = self.edges[e].0 + if c < 0.0 { std::f64::consts::PI } else { 0.0 };
         let h = (d / r).acos();
         for base in [alpha - h, alpha + h] {
-            // Bring into [a, a + 2π) and keep if inside (a, b).
+            // Bring into [a, a + 2π) and keep if inside [a, b].
             let t = a + wrap_tau(base - a);
-            if t > a && t < b {
-                out.push(t);
+            if t <= b + TOLERANCE {
+                out.push(t.min(b));
+            } else if t >= a + std::f64::consts::TAU - TOLERANCE {
+                out.push(a);
             }
         }
     }
@@ -450,21 +456,58 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
         let r = &layout.rings()[ring];
         // Every azimuth in the range where the integrand changes form, once for the ring.
         cuts.clear();
+        for e in 0..poly.count {
+            poly.circle_crossings(e, r_in, phi_lo, phi_hi, &mut cuts);
+            poly.circle_crossings(e, r_out, phi_lo, phi_hi, &mut cuts);
+        }
+        let crossings = cuts.len;
         for &k in kinks {
             let t = phi_lo + wrap_tau(k - phi_lo);
             if t > phi_lo && t < phi_hi {
                 cuts.push(t);
             }
         }
-        for e in 0..poly.count {
-            poly.circle_crossings(e, r_in, phi_lo, phi_hi, &mut cuts);
-            poly.circle_crossings(e, r_out, phi_lo, phi_hi, &mut cuts);
-        }
+        // The polygon's azimuth extent inside this ring's annulus: it is attained at a corner
+        // inside the annulus or where an edge crosses one of its circles (edge pieces and arcs
+        // are monotonic in azimuth), unless the polygon holds the origin. Faces outside it are
+        // not integrated: at a wide polygon's outer rings most of its range is empty.
+        let (phi_lo, phi_hi) = if contains_origin {
+            (phi_lo, phi_hi)
+        } else {
+            let (rin2, rout2) = (r_in * r_in * (1.0 - 1e-9), r_out * r_out * (1.0 + 1e-9));
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for (&k, c) in kinks.iter().zip(corners) {
+                let r2 = c.length_squared() as f64;
+                if r2 >= rin2 && r2 <= rout2 {
+                    let t = phi_lo + wrap_tau(k - phi_lo);
+                    (lo, hi) = (lo.min(t), hi.max(t));
+                }
+            }
+            for &t in &cuts.as_slice()[..crossings] {
+                (lo, hi) = (lo.min(t), hi.max(t));
+            }
+            if !(lo < hi) {
+                continue;
+            }
+            (lo.max(phi_lo), hi.min(phi_hi))
+        };
         cuts.sort();
         let cuts = cuts.as_slice();
         let mut cache = EdgeCache::new();
         if r.faces == 1 {
-            let omega = sector_integral(poly, cuts, r_in, r_out, phi_lo, phi_hi, &mut cache);
+            let (i0, i1) = (
+                cuts.partition_point(|&c| c <= phi_lo),
+                cuts.partition_point(|&c| c < phi_hi),
+            );
+            let omega = sector_integral(
+                poly,
+                &cuts[i0..i1],
+                r_in,
+                r_out,
+                phi_lo,
+                phi_hi,
+                &mut cache,
+            );
             if omega > 0.0 {
                 visit(r.first_face as usize, omega as f32);
             }

@@ -356,14 +356,23 @@ impl Layout {
                 face_ring.push(ri as u32);
             }
         }
+        // Per bin of `u = 1 - cos θ`, how many inner ring boundaries have `1 - cos θ <= u`: one
+        // sweep over the sorted boundaries (counting per bin took bins x rings steps, seconds
+        // for 65,536 faces in many rings).
         let bins = RING_BINS_PER_FACE * first as usize;
+        let mut bounds: Vec<f64> = rings[..rings.len() - 1]
+            .iter()
+            .map(|r| 1.0 - r.cos_outer)
+            .collect();
+        bounds.sort_unstable_by(f64::total_cmp);
+        let mut below = 0usize;
         let ring_table = (0..bins)
             .map(|b| {
                 let u = b as f64 / bins as f64;
-                rings[..rings.len() - 1]
-                    .iter()
-                    .filter(|r| 1.0 - r.cos_outer <= u)
-                    .count() as u32
+                while below < bounds.len() && bounds[below] <= u {
+                    below += 1;
+                }
+                below as u32
             })
             .collect();
         Layout {

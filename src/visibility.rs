@@ -857,21 +857,36 @@ pub(crate) fn clip_polygon_above(tri: [Vec3; 3]) -> Option<Polygon> {
 
 /// Clip a segment to the ball of radius `r` around the origin.
 ///
-/// In f64: the discriminant's products overflow f32 once `|a| |b - a|` passes ~1.8e19, and a
-/// NaN discriminant would keep the whole segment.
+/// In f64, and from the endpoint nearer the origin: the closest point of the line is found as
+/// `near + e s` with `e` the unit direction, which stays exact to a few ulps of `near` however
+/// long the segment is. (The textbook discriminant `(a·d)² - |d|² (|a|² - r²)` cancels
+/// catastrophically once the far end is many orders of magnitude beyond `r`, even in f64, and
+/// overflows f32 past ~1.8e19.)
 fn clip_to_sphere(a: Vec3, b: Vec3, r: f32) -> Option<(Vec3, Vec3)> {
-    let (a64, d) = (a.as_dvec3(), (b.as_dvec3() - a.as_dvec3()));
-    let (aa, ad, dd, rr) = (a64.dot(a64), a64.dot(d), d.dot(d), r as f64 * r as f64);
-    if dd == 0.0 {
-        return (aa <= rr).then_some((a, b));
+    let (a64, b64) = (a.as_dvec3(), b.as_dvec3());
+    let rr = r as f64 * r as f64;
+    let a_nearer = a64.length_squared() <= b64.length_squared();
+    let (near, far) = if a_nearer { (a64, b64) } else { (b64, a64) };
+    let len = (far - near).length();
+    if !(len > 0.0) {
+        return (near.length_squared() <= rr).then_some((a, b));
     }
-    let disc = ad * ad - dd * (aa - rr);
-    if !(disc > 0.0) || !disc.is_finite() {
+    if !len.is_finite() {
         return None;
     }
-    let s = disc.sqrt();
-    let (t0, t1) = (((-ad - s) / dd).max(0.0), ((-ad + s) / dd).min(1.0));
-    (t1 > t0).then(|| ((a64 + d * t0).as_vec3(), (a64 + d * t1).as_vec3()))
+    let e = (far - near) / len;
+    let s = -near.dot(e);
+    let h2 = (near + e * s).length_squared();
+    if !(h2 < rr) {
+        return None;
+    }
+    let w = (rr - h2).sqrt();
+    let (s0, s1) = ((s - w).max(0.0), (s + w).min(len));
+    if !(s1 > s0) {
+        return None;
+    }
+    let (p0, p1) = ((near + e * s0).as_vec3(), (near + e * s1).as_vec3());
+    Some(if a_nearer { (p0, p1) } else { (p1, p0) })
 }
 
 /// The point of triangle `abc` closest to the origin (Ericson, Real-Time Collision Detection 5.1.5).

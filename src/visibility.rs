@@ -826,8 +826,8 @@ impl<'a> Query<'a> {
         for ((o, &v), &t) in out.iter_mut().zip(&self.ws.vis).zip(&self.ws.tau) {
             let v = if t > 0.0 { v * (-t).exp() } else { v };
             debug_assert!(!v.is_nan(), "NaN visibility");
-            // `max` before `min`: a NaN (which no input should produce) comes out 0, never NaN.
-            *o = v.max(0.0).min(1.0);
+            // A NaN (which no input should produce) comes out 0, never NaN.
+            *o = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
         }
         self.stats
     }

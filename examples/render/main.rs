@@ -840,7 +840,8 @@ mod tests {
         assert_eq!(a.outs, vec![PathBuf::from("x.PNG"), PathBuf::from("y.exr")]);
     }
 
-    /// Images are bit-identical for 1 and 3 threads, and from run to run.
+    /// Images are bit-identical for 1, 2 and 8 threads, and from run to run: the pixels, and
+    /// the PNG and EXR files written from them, byte for byte.
     #[test]
     fn images_do_not_depend_on_threads() {
         let args = Args {
@@ -859,22 +860,50 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap();
+            assert_eq!(pool.current_num_threads(), threads);
             pool.install(|| r.render(&AtomicUsize::new(0), &Counters::default()))
                 .unwrap()
         };
-        let (one, n1) = render(1);
-        let (three, n3) = render(3);
-        let (again, _) = render(3);
-        assert!(n1 > 100, "the image must shade something: {n1} points");
-        assert_eq!(n1, n3);
         let bits = |img: &[[f32; 4]]| {
             img.iter()
                 .flatten()
                 .map(|v| v.to_bits())
                 .collect::<Vec<_>>()
         };
-        assert_eq!(bits(&one), bits(&three));
-        assert_eq!(bits(&three), bits(&again));
+        let dir = std::env::temp_dir().join(format!("igloo-threads-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // The files each image is written to, as `--out` writes them.
+        let files = |img: &[[f32; 4]], threads: usize, run: usize| {
+            let mut exts = vec!["png"];
+            if cfg!(feature = "exr") {
+                exts.push("exr");
+            }
+            exts.iter()
+                .map(|ext| {
+                    let path = dir.join(format!("t{threads}-{run}.{ext}"));
+                    output::write(&path, args.width, args.height, img).unwrap();
+                    let bytes = std::fs::read(&path).unwrap();
+                    assert!(bytes.len() > 100, "{} is nearly empty", path.display());
+                    bytes
+                })
+                .collect::<Vec<_>>()
+        };
+        let (one, n1) = render(1);
+        let reference = (bits(&one), files(&one, 1, 0));
+        for (threads, run) in [(2, 0), (8, 0), (8, 1)] {
+            let (img, n) = render(threads);
+            assert_eq!(n, n1, "{threads} threads shaded another number of points");
+            assert!(
+                bits(&img) == reference.0,
+                "{threads} threads (run {run}): the pixels differ from 1 thread's"
+            );
+            assert!(
+                files(&img, threads, run) == reference.1,
+                "{threads} threads (run {run}): the files differ from 1 thread's"
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(n1 > 100, "the image must shade something: {n1} points");
         // Not a blank image: lit and shadowed pixels differ.
         let lum: Vec<f32> = one.iter().map(|p| p[0] + p[1] + p[2]).collect();
         let (lo, hi) = lum

@@ -7,8 +7,9 @@
  * igloo_shade agrees with analytic lighting integrals), and 16 threads sharing one layout, one
  * scene and one lighting must get exactly the single-threaded results. Prints "N passed, M failed" last and exits non-zero on any failure.
  *
- * C99; built by ffi/tests/c_harness.rs with -Wall -Wextra -Werror -pedantic, once plainly and
- * once with -fsanitize=address,undefined. */
+ * C99; built with -Wall -Wextra -Werror -pedantic and run by ffi/tests/c_harness.rs (plainly),
+ * ffi/tests/sanitizers.rs (-fsanitize=address,undefined, leaks checked) and
+ * ffi/tests/valgrind.rs (memcheck). */
 #include "igloo.h"
 
 #include <math.h>

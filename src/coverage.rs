@@ -499,15 +499,8 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
                 cuts.partition_point(|&c| c <= phi_lo),
                 cuts.partition_point(|&c| c < phi_hi),
             );
-            let omega = sector_integral(
-                poly,
-                &cuts[i0..i1],
-                r_in,
-                r_out,
-                phi_lo,
-                phi_hi,
-                &mut cache,
-            );
+            let omega =
+                sector_integral(poly, &cuts[i0..i1], r_in, r_out, phi_lo, phi_hi, &mut cache);
             if omega > 0.0 {
                 visit(r.first_face as usize, omega as f32);
             }

@@ -656,6 +656,137 @@ fn hostile_documents_are_errors_not_panics() {
     assert_error(parse(&cycle).unwrap_err(), "mem.gltf", "cycle");
 }
 
+/// fuzz/regressions/gltf/position_names_no_accessor.gltf: gltf-json 1.4.1's validation indexed
+/// the accessors with a POSITION unchecked and panicked.
+#[test]
+fn a_position_naming_no_accessor_is_an_error_not_a_panic() {
+    let mut b = Builder::default();
+    let rest = one_strip(&mut b, &[[0.0; 3], [1.0, 0.0, 0.0]], "");
+    assert_eq!(b.accessors.len(), 1);
+    let json = b
+        .json(&Buffer::DataUri, &rest)
+        .replacen(r#""POSITION":0"#, r#""POSITION":99"#, 1);
+    assert!(json.contains(r#""POSITION":99"#));
+    let err = parse(&json).unwrap_err();
+    assert_eq!(
+        err.location.as_deref(),
+        Some("mesh 0 primitive 0: POSITION")
+    );
+    assert_error(
+        err,
+        "mem.gltf",
+        "names accessor 99, but the file has 1 accessor",
+    );
+
+    // Through `load` too, and in a GLB.
+    let dir = temp_dir("position_names_no_accessor");
+    let file = dir.join("bad.gltf");
+    std::fs::write(&file, &json).unwrap();
+    let err = gltf::load(&file, &LoadLimits::default()).unwrap_err();
+    assert_error(err, "bad.gltf", "accessor 99");
+    let glb = b.glb(&rest.replacen(r#""POSITION":0"#, r#""POSITION":99"#, 1));
+    let err = gltf::parse(&glb, Path::new("bad.glb"), &LoadLimits::default()).unwrap_err();
+    assert_error(err, "bad.glb", "accessor 99");
+
+    // The fuzzer's input: no accessors at all.
+    let minimal =
+        r#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}]}"#;
+    assert_error(
+        parse(minimal).unwrap_err(),
+        "mem.gltf",
+        "names accessor 0, but the file has 0 accessors",
+    );
+}
+
+/// Every index the loader follows is checked against its array, with an error that says which.
+#[test]
+fn out_of_range_indices_are_named() {
+    let line = [[0.0; 3], [1.0, 0.0, 0.0]];
+    let mut b = Builder::default();
+    let rest = one_strip(&mut b, &line, "");
+    let json = b.json(&Buffer::DataUri, &rest);
+    let cases = [
+        (
+            r#""POSITION":0"#,
+            r#""POSITION":0,"NORMAL":3"#,
+            "mesh 0 primitive 0: NORMAL",
+            "accessor 3",
+        ),
+        (
+            r#""mode":3,"#,
+            r#""mode":3,"indices":7,"#,
+            "mesh 0 primitive 0: indices",
+            "accessor 7",
+        ),
+        (
+            r#""mode":3,"#,
+            r#""mode":3,"material":2,"#,
+            "mesh 0 primitive 0: material",
+            "material 2, but the file has 0 materials",
+        ),
+        (
+            r#""mode":3,"#,
+            r#""mode":3,"targets":[{"POSITION":5}],"#,
+            "mesh 0 primitive 0: morph target 0 POSITION",
+            "accessor 5",
+        ),
+        (
+            r#"{"bufferView":0,"#,
+            r#"{"bufferView":4,"#,
+            "accessor 0",
+            "buffer view 4, but the file has 1 buffer view",
+        ),
+        (
+            r#"{"buffer":0,"#,
+            r#"{"buffer":1,"#,
+            "buffer view 0",
+            "buffer 1, but the file has 1 buffer",
+        ),
+        (
+            r#""nodes":[{"mesh":0}]"#,
+            r#""nodes":[{"mesh":2}]"#,
+            "node 0",
+            "mesh 2, but the file has 1 mesh",
+        ),
+        (
+            r#""nodes":[{"mesh":0}]"#,
+            r#""nodes":[{"name":"n","mesh":0,"camera":0}]"#,
+            "node 0 'n'",
+            "camera 0, but the file has 0 cameras",
+        ),
+        (
+            r#""nodes":[{"mesh":0}]"#,
+            r#""nodes":[{"mesh":0,"children":[1]}]"#,
+            "node 0: children",
+            "node 1, but the file has 1 node",
+        ),
+        (
+            r#""nodes":[{"mesh":0}]"#,
+            r#""nodes":[{"mesh":0,"extensions":{"KHR_lights_punctual":{"light":0}}}]"#,
+            "node 0: KHR_lights_punctual",
+            "light 0",
+        ),
+        (
+            r#""scenes":[{"nodes":[0]}]"#,
+            r#""scenes":[{"nodes":[0,3]}]"#,
+            "scene 0",
+            "node 3",
+        ),
+        (
+            r#""scenes":[{"nodes":[0]}]"#,
+            r#""scene":1,"scenes":[{"nodes":[0]}]"#,
+            "scene",
+            "scene 1, but the file has 1 scene",
+        ),
+    ];
+    for (from, to, at, what) in cases {
+        assert!(json.contains(from), "{from} not in {json}");
+        let err = parse(&json.replacen(from, to, 1)).expect_err(to);
+        assert_eq!(err.location.as_deref(), Some(at), "{to}: {err}");
+        assert_error(err, "mem.gltf", what);
+    }
+}
+
 #[test]
 fn limits_count_every_instance() {
     let (b, rest) = mesh_file();

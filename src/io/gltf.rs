@@ -34,7 +34,11 @@
 //! - `POINTS` primitives, textures, skins and morph targets are ignored.
 //!
 //! # Checks
-//! Buffers are resolved by this module (data URIs, the GLB binary chunk, files relative to the
+//! Every index the loader follows (scenes' nodes, nodes' children, meshes, cameras and lights,
+//! primitives' accessors and materials, accessors' buffer views, buffer views' buffers) is
+//! checked against the array it names before the `gltf` crate follows it (its own validation
+//! indexes the accessors with a primitive's POSITION unchecked), then the whole document is
+//! validated by the `gltf` crate. Buffers are resolved by this module (data URIs, the GLB binary chunk, files relative to the
 //! `.gltf`); a missing file is an error naming it. Every accessor read is checked first: its
 //! type, that it is not sparse (not supported), and that it lies within its buffer view and
 //! buffer. Counts are checked against [`LoadLimits`] before reading, summed over the instances
@@ -87,8 +91,15 @@ fn build(
             ));
         }
     }
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice(bytes)
-        .map_err(|e| Error::new(path, format!("not a valid glTF file: {e}")))?;
+    // Parsed without gltf's validation, whose primitive hook indexes the accessors with each
+    // POSITION unchecked (gltf-json 1.4.1, src/mesh.rs:151) and panics on one that names none;
+    // the indices are checked here first, then the document is validated.
+    let invalid = |e: gltf::Error| Error::new(path, format!("not a valid glTF file: {e}"));
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(invalid)?;
+    let json = document.into_json();
+    check_indices(&json, path)?;
+    let document = gltf::Document::from_json(json).map_err(invalid)?;
     let buffers = read_buffers(&document, blob, path, folder)?;
     let mut loader = Loader {
         path,
@@ -167,10 +178,140 @@ fn build(
 
 /// `node 3 'name'`.
 fn node_label(node: &gltf::Node) -> String {
-    match node.name() {
-        Some(name) => format!("node {} '{name}'", node.index()),
-        None => format!("node {}", node.index()),
+    json_node_label(node.index(), node.name())
+}
+
+fn json_node_label(index: usize, name: Option<&str>) -> String {
+    match name {
+        Some(name) => format!("node {index} '{name}'"),
+        None => format!("node {index}"),
     }
+}
+
+/// Check every index the loader follows, and every one that gltf's validation follows
+/// unchecked, against the array it names: the default scene, the scenes' nodes, each node's
+/// children, mesh, camera and `KHR_lights_punctual` light, each primitive's attribute, index,
+/// morph-target accessors and material, each accessor's buffer views (its own and its sparse
+/// ones) and each buffer view's buffer. An error names the file, the object holding the index
+/// and what it names. gltf's validation checks the rest (textures, skins, animations, ...)
+/// without indexing unchecked, and the `gltf` wrappers index only what it has passed. Cycles
+/// in the node hierarchy are found by the walk in [`build`].
+fn check_indices(root: &gltf::json::Root, path: &Path) -> Result<(), Error> {
+    use gltf::json::extensions::scene::khr_lights_punctual::Light as JsonLight;
+    type Noun = (&'static str, &'static str);
+    const SCENE: Noun = ("scene", "scenes");
+    const NODE: Noun = ("node", "nodes");
+    const MESH: Noun = ("mesh", "meshes");
+    const CAMERA: Noun = ("camera", "cameras");
+    const LIGHT: Noun = ("light", "lights");
+    const ACCESSOR: Noun = ("accessor", "accessors");
+    const MATERIAL: Noun = ("material", "materials");
+    const VIEW: Noun = ("buffer view", "buffer views");
+    const BUFFER: Noun = ("buffer", "buffers");
+    let lights = AsRef::<[JsonLight]>::as_ref(root).len();
+    // The location is formatted only for an error.
+    let check = |index: usize, len: usize, (one, many): Noun, at: &dyn Fn() -> String| {
+        if index < len {
+            return Ok(());
+        }
+        let noun = if len == 1 { one } else { many };
+        Err(Error::at(
+            path,
+            at(),
+            format!("names {one} {index}, but the file has {len} {noun}"),
+        ))
+    };
+
+    if let Some(scene) = root.scene {
+        check(scene.value(), root.scenes.len(), SCENE, &|| "scene".into())?;
+    }
+    for (s, scene) in root.scenes.iter().enumerate() {
+        for node in &scene.nodes {
+            check(node.value(), root.nodes.len(), NODE, &|| {
+                format!("scene {s}")
+            })?;
+        }
+    }
+    for (n, node) in root.nodes.iter().enumerate() {
+        let at = || json_node_label(n, node.name.as_deref());
+        for child in node.children.iter().flatten() {
+            check(child.value(), root.nodes.len(), NODE, &|| {
+                format!("{}: children", at())
+            })?;
+        }
+        if let Some(mesh) = node.mesh {
+            check(mesh.value(), root.meshes.len(), MESH, &at)?;
+        }
+        if let Some(camera) = node.camera {
+            check(camera.value(), root.cameras.len(), CAMERA, &at)?;
+        }
+        let light = node.extensions.as_ref();
+        if let Some(light) = light.and_then(|e| e.khr_lights_punctual.as_ref()) {
+            check(light.light.value(), lights, LIGHT, &|| {
+                format!("{}: KHR_lights_punctual", at())
+            })?;
+        }
+    }
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let at = |what: &str| format!("mesh {m} primitive {p}: {what}");
+            for (semantic, accessor) in &prim.attributes {
+                check(accessor.value(), root.accessors.len(), ACCESSOR, &|| {
+                    at(&semantic.to_string())
+                })?;
+            }
+            if let Some(indices) = prim.indices {
+                check(indices.value(), root.accessors.len(), ACCESSOR, &|| {
+                    at("indices")
+                })?;
+            }
+            if let Some(material) = prim.material {
+                check(material.value(), root.materials.len(), MATERIAL, &|| {
+                    at("material")
+                })?;
+            }
+            for (t, target) in prim.targets.iter().flatten().enumerate() {
+                let attributes = [
+                    ("POSITION", target.positions),
+                    ("NORMAL", target.normals),
+                    ("TANGENT", target.tangents),
+                ];
+                for (what, accessor) in attributes {
+                    if let Some(accessor) = accessor {
+                        check(accessor.value(), root.accessors.len(), ACCESSOR, &|| {
+                            at(&format!("morph target {t} {what}"))
+                        })?;
+                    }
+                }
+            }
+        }
+    }
+    for (a, accessor) in root.accessors.iter().enumerate() {
+        let views = [
+            ("", accessor.buffer_view),
+            (
+                ": sparse indices",
+                accessor.sparse.as_ref().map(|s| s.indices.buffer_view),
+            ),
+            (
+                ": sparse values",
+                accessor.sparse.as_ref().map(|s| s.values.buffer_view),
+            ),
+        ];
+        for (what, view) in views {
+            if let Some(view) = view {
+                check(view.value(), root.buffer_views.len(), VIEW, &|| {
+                    format!("accessor {a}{what}")
+                })?;
+            }
+        }
+    }
+    for (v, view) in root.buffer_views.iter().enumerate() {
+        check(view.buffer.value(), root.buffers.len(), BUFFER, &|| {
+            format!("buffer view {v}")
+        })?;
+    }
+    Ok(())
 }
 
 /// Every buffer's bytes, at least `byteLength` of them.

@@ -305,6 +305,9 @@ fuzz_target!(|data: &[u8]| {
                 )
             };
             if !check_status(status, "igloo_shade") {
+                if verbose() {
+                    eprintln!("igloo_shade: {status:?}: {}", last_error());
+                }
                 assert_eq!(
                     radiance, SENTINEL_VEC3,
                     "igloo_shade failed but wrote its output"
@@ -345,7 +348,17 @@ fuzz_target!(|data: &[u8]| {
             dark.iter().all(|&c| c == 0.0),
             "every face blocked, but radiance {dark:?}"
         );
-        let bright = shade(open.as_ptr(), need).expect("igloo_shade refused full visibility");
+        // With every face open the radiance may overflow f32 where the given visibility kept it
+        // finite (a light of huge intensity); the library then refuses to return infinity, and
+        // says so. Any other refusal is a bug.
+        let Some(bright) = shade(open.as_ptr(), need) else {
+            let why = last_error();
+            assert!(
+                why.contains("is not finite"),
+                "igloo_shade refused full visibility: {why}"
+            );
+            return;
+        };
         for c in 0..3 {
             let tolerance = 1e-4 * bright[c].max(r[c]) + 1e-30;
             assert!(

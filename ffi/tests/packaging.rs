@@ -10,6 +10,9 @@
 //! the library is built once for both. Needs `cmake`, `pkg-config`, `gcc`, `g++` and
 //! `readelf`; `.ci/setup` installs them, and a missing one fails the test, never skips it.
 
+mod common;
+
+use common::counts;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
@@ -123,21 +126,6 @@ fn needed(dynamic: &str) -> Vec<String> {
         .filter(|l| l.contains("(NEEDED)"))
         .filter_map(|l| Some(l.split('[').nth(1)?.trim_end_matches(']').to_string()))
         .collect()
-}
-
-/// The closing line `N passed, M failed` of a C test, as (N, M).
-fn counts(stdout: &str) -> (u32, u32) {
-    let line = stdout
-        .lines()
-        .rev()
-        .find(|l| l.ends_with(" failed") && l.contains(" passed, "))
-        .unwrap_or_else(|| panic!("no `N passed, M failed` line in\n{stdout}"));
-    let nums: Vec<u32> = line
-        .split(|c: char| !c.is_ascii_digit())
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse().unwrap())
-        .collect();
-    (nums[0], nums[1])
 }
 
 /// A C program built with `gcc` from the prefix's pkg-config flags (`--static` ones with

@@ -1,4 +1,5 @@
-//! What the C-side tests share (`c_harness.rs`, `sanitizers.rs`, `stress.rs`, `valgrind.rs`):
+//! What the C-side tests share (`c_harness.rs`, `sanitizers.rs`, `stress.rs`, `valgrind.rs`,
+//! `packaging.rs`):
 //! the nested build of `libigloo.a`, compiling C programs against it, running them.
 //!
 //! The library is built by a nested `cargo build --release -p igloo-ffi` into its own target

@@ -426,13 +426,17 @@ impl<'a> Query<'a> {
     /// Add an opaque triangle.
     pub(crate) fn triangle(&mut self, tri: &Triangle) {
         let [a, b, c] = tri.v.map(|v| self.local(v));
+        let n = (b - a).cross(c - a);
+        // A triangle without area hides nothing (and its closest point would be 0 / 0).
+        if !(n.length_squared() > 0.0) {
+            return;
+        }
         if self.opts.max_distance.is_finite() {
             let d = closest_on_triangle(a, b, c).length();
-            if d > self.opts.max_distance {
+            if !(d <= self.opts.max_distance) {
                 return;
             }
         }
-        let n = (b - a).cross(c - a);
         if !tri.two_sided && n.dot(a) >= 0.0 {
             return; // the point sees its back
         }

@@ -634,3 +634,51 @@ fn bad_input_is_an_error_not_a_panic() {
     };
     assert!(visibility_brute_force(&l, p, &[], None, &[tri], &o, &mut ws, &mut out).is_err());
 }
+
+/// A triangle without area (two corners equal) hides nothing and is not even counted, with or
+/// without an AO radius: its closest point used to come out 0 / 0, which no distance test
+/// rejects, and the brute force then projected it while the scene's hierarchy culled it
+/// (fuzz/regressions/scene_visibility/degenerate_triangle_nan_distance).
+#[test]
+fn triangles_without_area_hide_nothing() {
+    let l = layout(133);
+    let p = ShadingPoint::strand(
+        Vec3::new(-3.556_396_5, -0.008_056_641, 0.687_255_86),
+        Vec3::new(0.358_554_24, 0.681_253_1, -0.638_226_6).normalize(),
+        None,
+    );
+    let (v0, v3) = (
+        Vec3::splat(-0.000_244_140_63),
+        Vec3::new(0.0, -38_337.508, -40.152_344),
+    );
+    let tris = [
+        Triangle {
+            v: [v0, v0, v3],
+            two_sided: true,
+        },
+        Triangle {
+            v: [v3, v0, v3],
+            two_sided: false,
+        },
+    ];
+    for max_distance in [0.938_124_66, 10.0, f32::INFINITY] {
+        let o = Options {
+            max_distance,
+            ..Options::default()
+        };
+        let mut out = vec![0.0; l.face_count() * p.hemispheres()];
+        let stats = visibility_brute_force(
+            &l,
+            p,
+            &[],
+            None,
+            &tris,
+            &o,
+            &mut Workspace::default(),
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(stats.triangles, 0, "max_distance {max_distance}");
+        assert!(out.iter().all(|&v| v == 1.0), "max_distance {max_distance}");
+    }
+}

@@ -2,34 +2,17 @@
 //! allocation; on `Ok`, a description whose strands validate and whose numbers are finite.
 #![no_main]
 
-use igloo_fuzz::{check_scene, load_limits, verbose};
+use igloo_fuzz::{check_load, load_limits};
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
     let limits = load_limits();
     let path = Path::new("fuzz.obj");
-    match igloo::io::obj::parse(data, path, &limits) {
-        Ok(description) => {
-            if verbose() {
-                eprintln!(
-                    "ok: {} strands, {} points, {} meshes, {} cameras, {} lights, {} warnings",
-                    description.strands.counts.len(),
-                    description.strands.points.len(),
-                    description.meshes.len(),
-                    description.cameras.len(),
-                    description.lights.len(),
-                    description.warnings.len()
-                );
-            }
-            check_scene(&description, &limits, "obj")
-        }
-        Err(e) => {
-            if verbose() {
-                eprintln!("error: {e}");
-            }
-            assert!(!e.message.is_empty(), "an error without a message");
-            assert_eq!(e.path, path, "the error names another file");
-        }
-    }
+    check_load(
+        igloo::io::obj::parse(data, path, &limits),
+        path,
+        &limits,
+        "obj",
+    );
 });

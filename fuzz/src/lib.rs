@@ -517,6 +517,40 @@ pub fn load_limits() -> igloo::io::LoadLimits {
     }
 }
 
+/// The contract of a scene loader, on whatever it returned for the bytes it was given as `path`:
+/// an `Ok` passes [`check_scene`]; an `Err` has a message and names `path`.
+#[track_caller]
+pub fn check_load(
+    result: Result<igloo::io::SceneDescription, igloo::io::Error>,
+    path: &std::path::Path,
+    limits: &igloo::io::LoadLimits,
+    what: &str,
+) {
+    match result {
+        Ok(description) => {
+            if verbose() {
+                eprintln!(
+                    "ok: {} strands, {} points, {} meshes, {} cameras, {} lights, {} warnings",
+                    description.strands.counts.len(),
+                    description.strands.points.len(),
+                    description.meshes.len(),
+                    description.cameras.len(),
+                    description.lights.len(),
+                    description.warnings.len()
+                );
+            }
+            check_scene(&description, limits, what)
+        }
+        Err(e) => {
+            if verbose() {
+                eprintln!("error: {e}");
+            }
+            assert!(!e.message.is_empty(), "an error without a message");
+            assert_eq!(e.path, path, "the error names another file");
+        }
+    }
+}
+
 /// The contract of a scene loader's success: everything finite and consistent, so that the
 /// description builds a scene.
 #[track_caller]

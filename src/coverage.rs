@@ -460,36 +460,31 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
             poly.circle_crossings(e, r_in, phi_lo, phi_hi, &mut cuts);
             poly.circle_crossings(e, r_out, phi_lo, phi_hi, &mut cuts);
         }
-        let crossings = cuts.len;
-        for &k in kinks {
-            let t = phi_lo + wrap_tau(k - phi_lo);
-            if t > phi_lo && t < phi_hi {
-                cuts.push(t);
-            }
-        }
         // The polygon's azimuth extent inside this ring's annulus: it is attained at a corner
         // inside the annulus or where an edge crosses one of its circles (edge pieces and arcs
         // are monotonic in azimuth), unless the polygon holds the origin. Faces outside it are
         // not integrated: at a wide polygon's outer rings most of its range is empty.
-        let (phi_lo, phi_hi) = if contains_origin {
-            (phi_lo, phi_hi)
-        } else {
-            let (rin2, rout2) = (r_in * r_in * (1.0 - 1e-9), r_out * r_out * (1.0 + 1e-9));
-            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-            for (&k, c) in kinks.iter().zip(corners) {
-                let r2 = c.length_squared() as f64;
-                if r2 >= rin2 && r2 <= rout2 {
-                    let t = phi_lo + wrap_tau(k - phi_lo);
-                    (lo, hi) = (lo.min(t), hi.max(t));
-                }
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &t in cuts.as_slice() {
+            (lo, hi) = (lo.min(t), hi.max(t));
+        }
+        let (rin2, rout2) = (r_in * r_in * (1.0 - 1e-9), r_out * r_out * (1.0 + 1e-9));
+        for (&k, c) in kinks.iter().zip(corners) {
+            let t = phi_lo + wrap_tau(k - phi_lo);
+            if t > phi_lo && t < phi_hi {
+                cuts.push(t);
             }
-            for &t in &cuts.as_slice()[..crossings] {
+            let r2 = c.length_squared() as f64;
+            if r2 >= rin2 && r2 <= rout2 {
                 (lo, hi) = (lo.min(t), hi.max(t));
             }
-            if !(lo < hi) {
-                continue;
-            }
+        }
+        let (phi_lo, phi_hi) = if contains_origin {
+            (phi_lo, phi_hi)
+        } else if lo < hi {
             (lo.max(phi_lo), hi.min(phi_hi))
+        } else {
+            continue;
         };
         cuts.sort();
         let cuts = cuts.as_slice();

@@ -741,6 +741,16 @@ impl<'a> Query<'a> {
         } else {
             0.0
         };
+        // The paper's `s / d` for the whole segment, in f64 and capped: for a long segment seen
+        // from close by it may pass f32's range, and an infinite `dv` times a zero share is NaN.
+        let dv = match self.opts.model {
+            Model::Paper { strength } => {
+                (strength as f64 * seg.opacity as f64 * seg.width as f64 * len as f64
+                    / dist.max(1e-30) as f64)
+                    .min(f32::MAX as f64) as f32
+            }
+            Model::Calibrated => 0.0,
+        };
         for i in 0..n {
             let f = self.ws.touched[i] as usize;
             let cov = if even {
@@ -754,14 +764,8 @@ impl<'a> Query<'a> {
                     let frac = cov * weight / self.solid_angle(f);
                     self.ws.vis[f] *= 1.0 - seg.opacity * frac.min(1.0);
                 }
-                Model::Paper { strength } => {
+                Model::Paper { .. } => {
                     if omega_all > 0.0 {
-                        // In f64 and capped: `s / d` of a long segment seen from close by may
-                        // pass f32's range, and an infinite `dv` times a zero share is NaN.
-                        let dv =
-                            (strength as f64 * seg.opacity as f64 * seg.width as f64 * len as f64
-                                / dist.max(1e-30) as f64)
-                                .min(f32::MAX as f64) as f32;
                         let share = cov / omega_all;
                         self.ws.vis[f] -= dv * share * weight;
                     }

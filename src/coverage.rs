@@ -13,6 +13,11 @@
 //! integral over its azimuth range of `g(r_far) - g(r_near)`, the ray-polygon interval clamped to
 //! the ring. Along an edge's line `r = d / cos(φ - α)` that integral has a closed form, so a
 //! face's coverage is exact up to rounding.
+//!
+//! Occluding meshes go through [`EdgeCoverage`] instead: the same closed form applied edge by
+//! edge (Green's theorem), so the edges two adjacent triangles share cancel and only a mesh's
+//! outline as seen from the point is integrated. [`polygon_coverage`] stays for single polygons
+//! (area lights) and as the test's independent reference.
 
 use crate::igloo::Layout;
 use glam::Vec2;
@@ -90,7 +95,10 @@ fn ring_piece(
     // sweeps less than half a turn, so this is the true sweep.
     let sweep = crate::math::atan2(a.perp_dot(b), a.dot(b));
     let ub = ua + sweep / sector;
-    let (ja, jb) = (ua.floor() as i64, ub.floor() as i64);
+    let (ja, jb) = (
+        crate::math::floor_f32_i64(ua),
+        crate::math::floor_f32_i64(ub),
+    );
     let face = |j: i64| (r.first_face as i64 + j.rem_euclid(k)) as usize;
     if ja == jb {
         visit(face(ja), a, b);
@@ -130,7 +138,8 @@ fn ring_piece(
 pub struct Polygon {
     corners: [Vec2; Polygon::MAX],
     planes: [(glam::DVec2, f64); Polygon::MAX],
-    /// Per edge: the angle `α` of its normal and `sqrt(1 + d²)`, for the closed-form integral.
+    /// Per edge: the angle `α` of its normal and `sqrt(1 + d²)`, for the closed-form integral
+    /// of [`polygon_coverage`] (filled by it: an occluder's outline does not need them).
     edges: [(f64, f64); Polygon::MAX],
     count: usize,
 }
@@ -170,7 +179,6 @@ impl Polygon {
             }
             let (n, d) = (normal / len, c / len);
             poly.planes[i] = (n, d);
-            poly.edges[i] = (n.y.atan2(n.x), (1.0 + d * d).sqrt());
         }
         // Degenerate (no area): the inside point lies on an edge line.
         if poly.planes[..n]
@@ -180,6 +188,15 @@ impl Polygon {
             return None;
         }
         Some(poly)
+    }
+
+    /// Fill in the edges' normal angles and `sqrt(1 + d²)`.
+    fn with_edge_angles(mut self) -> Polygon {
+        for i in 0..self.count {
+            let (n, d) = self.planes[i];
+            self.edges[i] = (n.y.atan2(n.x), (1.0 + d * d).sqrt());
+        }
+        self
     }
 
     /// The projected corners.
@@ -273,6 +290,112 @@ impl Polygon {
             .map(|&(_, c)| -c)
             .fold(0.0f64, f64::max);
         (d * d) as f32
+    }
+
+    /// The face and solid angle of a polygon that lies inside one face (the usual case for a
+    /// distant triangle): all corners in the face, and no edge dipping inside the ring's inner
+    /// circle. Its covered solid angle is then its own, in closed form.
+    pub fn single_face(&self, layout: &Layout) -> Option<(usize, f64)> {
+        let corners = self.corners();
+        let face0 = layout.face_at_plane(corners[0].x, corners[0].y);
+        let inside = corners[1..]
+            .iter()
+            .all(|c| layout.face_at_plane(c.x, c.y) == face0)
+            && layout.ring_at(self.distance_sq_lower_bound()) == layout.ring_of_face(face0);
+        inside.then(|| {
+            let dir = |c: Vec2| glam::DVec3::new(c.x as f64, c.y as f64, 1.0);
+            let omega = (1..corners.len() - 1)
+                .map(|i| {
+                    triangle_solid_angle(dir(corners[0]), dir(corners[i]), dir(corners[i + 1]))
+                })
+                .sum();
+            (face0, omega)
+        })
+    }
+
+    /// The azimuth range `[lo, hi]` the polygon spans, unwrapped around its first corner's
+    /// angle (`[0, 2π]` if it holds the origin), with each corner's azimuth in that unwrapping
+    /// written to `kinks`.
+    fn azimuth_range(&self, kinks: &mut [f64; Polygon::MAX]) -> (f64, f64) {
+        use std::f64::consts::{PI, TAU};
+        let corners = self.corners();
+        let angle = |c: Vec2| (c.y as f64).atan2(c.x as f64);
+        let phi_ref = angle(corners[0]);
+        let (mut lo, mut hi) = (0.0f64, 0.0f64);
+        for (k, &c) in kinks.iter_mut().zip(corners) {
+            let a = angle(c) - phi_ref;
+            let a = a - TAU * ((a + PI) / TAU).floor();
+            *k = phi_ref + a;
+            lo = lo.min(a);
+            hi = hi.max(a);
+        }
+        if self.contains(Vec2::ZERO) {
+            (0.0, TAU)
+        } else {
+            (phi_ref + lo, phi_ref + hi)
+        }
+    }
+
+    /// The rings the polygon may reach: from the ring of its distance lower bound to the ring of
+    /// its farthest corner.
+    fn ring_range(&self, layout: &Layout) -> (usize, usize) {
+        let r_max_sq = self
+            .corners()
+            .iter()
+            .map(|c| c.length_squared())
+            .fold(0.0, f32::max);
+        (
+            layout.ring_at(self.distance_sq_lower_bound()),
+            layout.ring_at(r_max_sq),
+        )
+    }
+
+    /// Call `visit(face)` for every face of the polygon's bounds in polar coordinates (its ring
+    /// range times its azimuth range) in the rings `rings` marks: a superset of the faces it
+    /// covers there, found without integrating anything.
+    pub fn faces_in_bounds(&self, layout: &Layout, rings: &[bool], visit: &mut impl FnMut(usize)) {
+        use std::f32::consts::{PI, TAU};
+        let (ring_lo, ring_hi) = self.ring_range(layout);
+        if !rings[ring_lo..=ring_hi].contains(&true) {
+            return;
+        }
+        // The azimuth range from the fast arctangent, widened by its error bound (1e-6 rad)
+        // and then some: a bound, not an integration limit.
+        const PAD: f32 = 1e-5;
+        let corners = self.corners();
+        let (lo, hi) = if self.contains(Vec2::ZERO) {
+            (0.0, TAU)
+        } else {
+            let reference = crate::math::atan2(corners[0].y, corners[0].x);
+            let (mut lo, mut hi) = (0.0f32, 0.0f32);
+            for c in &corners[1..] {
+                let mut a = crate::math::atan2(c.y, c.x) - reference;
+                if a > PI {
+                    a -= TAU;
+                } else if a < -PI {
+                    a += TAU;
+                }
+                (lo, hi) = (lo.min(a), hi.max(a));
+            }
+            (reference + lo - PAD, reference + hi + PAD)
+        };
+        for (r, _) in layout.rings()[ring_lo..=ring_hi]
+            .iter()
+            .zip(&rings[ring_lo..=ring_hi])
+            .filter(|(_, &marked)| marked)
+        {
+            if r.faces == 1 {
+                visit(r.first_face as usize);
+                continue;
+            }
+            let k = r.faces as i64;
+            let sector = r.sector_angle();
+            let ja = crate::math::floor_i64((lo as f64 - r.phi0) / sector);
+            let jb = crate::math::floor_i64((hi as f64 - r.phi0) / sector);
+            for j in ja..=jb.min(ja + k - 1) {
+                visit((r.first_face as i64 + j.rem_euclid(k)) as usize);
+            }
+        }
     }
 }
 
@@ -400,48 +523,17 @@ impl Cuts {
 /// Call `visit(face, solid_angle)` for every face the polygon covers, with the solid angle of
 /// the part of the face it covers.
 pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(usize, f32)) {
-    use std::f64::consts::{PI, TAU};
-    let corners = poly.corners();
-    // A polygon inside one face (the usual case for a distant triangle) covers its own solid
-    // angle there: all corners in the face, and no edge dipping inside the ring's inner circle.
-    let face0 = layout.face_at_plane(corners[0].x, corners[0].y);
-    if corners[1..]
-        .iter()
-        .all(|c| layout.face_at_plane(c.x, c.y) == face0)
-        && layout.ring_at(poly.distance_sq_lower_bound()) == layout.ring_of_face(face0)
-    {
-        let dir = |c: Vec2| glam::DVec3::new(c.x as f64, c.y as f64, 1.0);
-        let omega: f64 = (1..corners.len() - 1)
-            .map(|i| triangle_solid_angle(dir(corners[0]), dir(corners[i]), dir(corners[i + 1])))
-            .sum();
-        visit(face0, omega as f32);
+    if let Some((face, omega)) = poly.single_face(layout) {
+        visit(face, omega as f32);
         return;
     }
+    let poly = &poly.with_edge_angles();
+    let corners = poly.corners();
     let contains_origin = poly.contains(Vec2::ZERO);
-    // Azimuth range [phi_lo, phi_hi], unwrapped around the first corner's angle.
-    let angle = |c: Vec2| (c.y as f64).atan2(c.x as f64);
-    let phi_ref = angle(corners[0]);
     let mut kinks = [0.0f64; Polygon::MAX];
-    let (mut lo, mut hi) = (0.0f64, 0.0f64);
-    for (k, &c) in kinks.iter_mut().zip(corners) {
-        let a = angle(c) - phi_ref;
-        let a = a - TAU * ((a + PI) / TAU).floor();
-        *k = phi_ref + a;
-        lo = lo.min(a);
-        hi = hi.max(a);
-    }
+    let (phi_lo, phi_hi) = poly.azimuth_range(&mut kinks);
     let kinks = &kinks[..corners.len()];
-    let (phi_lo, phi_hi) = if contains_origin {
-        (0.0, TAU)
-    } else {
-        (phi_ref + lo, phi_ref + hi)
-    };
-    let r_max_sq = corners
-        .iter()
-        .map(|c| c.length_squared())
-        .fold(0.0, f32::max);
-    let ring_lo = layout.ring_at(poly.distance_sq_lower_bound());
-    let ring_hi = layout.ring_at(r_max_sq);
+    let (ring_lo, ring_hi) = poly.ring_range(layout);
     let radii = layout.radii_sq();
     let mut cuts = Cuts::default();
     for ring in ring_lo..=ring_hi {
@@ -525,6 +617,360 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
                     omega as f32,
                 );
             }
+        }
+    }
+}
+
+/// The solid angle a set of polygons covers in each face, integrated edge by edge.
+///
+/// In one ring, with radii `r_in..r_out`, the solid angle a region covers over the azimuths
+/// of a sector is, by Green's theorem, the integral along the region's boundary (counter-
+/// clockwise) of `F(r) dφ` with `F(r) = g(clamp(r, r_in, r_out)) - g(r_in)`: `dF ∧ dφ` is the
+/// solid angle element on the annulus and zero off it, and `F` vanishes near the origin, so the
+/// origin needs no special case. Each edge's integral splits, per ring, into azimuths where the
+/// edge runs inside the inner circle (nothing), inside the annulus (the closed form of
+/// [`Polygon`]'s edge integral), and outside the outer circle (the constant `g_out - g_in`).
+/// Constant parts go whole sectors at a time into a difference array, so an edge far out costs
+/// a few operations per ring, not per face.
+///
+/// The sum is linear in the boundary, so an edge that two polygons traverse in opposite
+/// directions cancels: of a mesh only the outline needs integrating (the caller skips the
+/// shared edges of two triangles that both take part).
+#[derive(Clone, Debug, Default)]
+pub struct EdgeCoverage {
+    /// Covered solid angle per face, `F` per hemisphere.
+    acc: Vec<f64>,
+    /// Per face: the difference array of per-radian constants over whole sectors.
+    diff: Vec<f64>,
+    /// Per hemisphere and ring: whether `diff` holds anything there.
+    dirty: Vec<bool>,
+}
+
+impl EdgeCoverage {
+    /// Start over for `hemispheres` hemispheres of `layout`.
+    pub fn reset(&mut self, layout: &Layout, hemispheres: usize) {
+        let n = layout.face_count() * hemispheres;
+        for buf in [&mut self.acc, &mut self.diff] {
+            buf.clear();
+            buf.resize(n, 0.0);
+        }
+        self.dirty.clear();
+        self.dirty.resize(layout.rings().len() * hemispheres, false);
+    }
+
+    /// Add `omega` to face `face` of hemisphere `hemi` directly (a polygon inside one face).
+    pub fn add(&mut self, layout: &Layout, hemi: usize, face: usize, omega: f64) {
+        self.acc[hemi * layout.face_count() + face] += omega;
+    }
+
+    /// Add the boundary integral along the edge from local direction `p` to `q` (both with
+    /// `z > 0`; any length), times `sign`: +1 for an edge of a polygon whose corners run
+    /// counter-clockwise on the tangent plane, -1 for clockwise.
+    pub fn edge(&mut self, layout: &Layout, hemi: usize, p: glam::Vec3, q: glam::Vec3, sign: f64) {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        let (p3, q3) = (p.as_dvec3(), q.as_dvec3());
+        let (pp, qq) = (
+            glam::DVec2::new(p3.x / p3.z, p3.y / p3.z),
+            glam::DVec2::new(q3.x / q3.z, q3.y / q3.z),
+        );
+        // The signed azimuth the edge sweeps (less than half a turn for an edge not through
+        // the origin).
+        let delta = pp.perp_dot(qq).atan2(pp.dot(qq));
+        if !(delta != 0.0) || !pp.is_finite() || !qq.is_finite() {
+            return;
+        }
+        // The edge's line `n·x = d` (n unit, d >= 0), from the 3D corners for precision (as in
+        // `Polygon::from_local`).
+        let m = p3.cross(q3);
+        let len = glam::DVec2::new(m.x, m.y).length();
+        if !(len > 0.0) {
+            return;
+        }
+        let (mut n, mut d) = (glam::DVec2::new(m.x, m.y) / len, -m.z / len);
+        if d < 0.0 {
+            (n, d) = (-n, -d);
+        }
+        let alpha = n.y.atan2(n.x);
+        let k = (1.0 + d * d).sqrt();
+        // Integrate over increasing azimuth: from p's azimuth forward, or from q's with the sign
+        // turned.
+        let (from, span, sign) = if delta > 0.0 {
+            (pp, delta, sign)
+        } else {
+            (qq, -delta, -sign)
+        };
+        // `x = φ - α` along the edge lies within (-π/2, π/2), where `r(x) = d / cos x`.
+        let mut x_lo = from.y.atan2(from.x) - alpha;
+        if x_lo > PI {
+            x_lo -= std::f64::consts::TAU;
+        } else if x_lo <= -PI {
+            x_lo += std::f64::consts::TAU;
+        }
+        let x_lo = x_lo.clamp(-FRAC_PI_2, FRAC_PI_2);
+        let x_hi = (x_lo + span).min(FRAC_PI_2);
+        let (rp, rq) = (pp.length(), qq.length());
+        let r_max = rp.max(rq);
+        let r_min = if x_lo <= 0.0 && x_hi >= 0.0 {
+            d
+        } else {
+            rp.min(rq)
+        };
+        let base = hemi * layout.face_count();
+        let radii = layout.ring_radii();
+        let mut r_in = 0.0;
+        // acos(d / r_in) for the ring's inner circle, carried from the previous ring's outer
+        // one; -1 where the line does not reach inside the circle.
+        let mut h_in = -1.0;
+        for (i, ring) in layout.rings().iter().enumerate() {
+            let r_out = radii[i];
+            let h_out = if r_out.is_infinite() {
+                FRAC_PI_2
+            } else if d < r_out {
+                (d / r_out).acos()
+            } else {
+                -1.0
+            };
+            let (r_lo, h_lo) = (
+                std::mem::replace(&mut r_in, r_out),
+                std::mem::replace(&mut h_in, h_out),
+            );
+            if r_lo >= r_max {
+                continue; // the edge runs inside this ring's inner circle
+            }
+            let g_in = 1.0 - ring.cos_inner;
+            let c = (1.0 - ring.cos_outer) - g_in;
+            let dirty = hemi * layout.rings().len() + i;
+            if r_out <= r_min || h_out < 0.0 {
+                // Beyond the outer circle all along.
+                self.constant(base, ring, dirty, alpha + x_lo, alpha + x_hi, sign * c);
+                continue;
+            }
+            // Beyond the outer circle where |x| > h_out; in the annulus where h_lo <= |x| <= h_out.
+            self.constant(
+                base,
+                ring,
+                dirty,
+                alpha + x_lo,
+                alpha + x_hi.min(-h_out),
+                sign * c,
+            );
+            self.constant(
+                base,
+                ring,
+                dirty,
+                alpha + x_lo.max(h_out),
+                alpha + x_hi,
+                sign * c,
+            );
+            if h_lo < 0.0 {
+                self.curved(
+                    base,
+                    ring,
+                    alpha,
+                    x_lo.max(-h_out),
+                    x_hi.min(h_out),
+                    g_in,
+                    k,
+                    sign,
+                );
+            } else {
+                self.curved(
+                    base,
+                    ring,
+                    alpha,
+                    x_lo.max(-h_out),
+                    x_hi.min(-h_lo),
+                    g_in,
+                    k,
+                    sign,
+                );
+                self.curved(
+                    base,
+                    ring,
+                    alpha,
+                    x_lo.max(h_lo),
+                    x_hi.min(h_out),
+                    g_in,
+                    k,
+                    sign,
+                );
+            }
+        }
+    }
+
+    /// Add `value` per radian over azimuths `[a, b]` of `ring`.
+    fn constant(
+        &mut self,
+        base: usize,
+        ring: &crate::igloo::Ring,
+        dirty: usize,
+        a: f64,
+        b: f64,
+        value: f64,
+    ) {
+        if !(b > a) {
+            return;
+        }
+        let first = base + ring.first_face as usize;
+        if ring.faces == 1 {
+            self.acc[first] += value * (b - a);
+            return;
+        }
+        let k = ring.faces as i64;
+        let sector = ring.sector_angle();
+        let (ua, ub) = ((a - ring.phi0) / sector, (b - ring.phi0) / sector);
+        let (ja, jb) = (crate::math::floor_i64(ua), crate::math::floor_i64(ub));
+        let face = |j: i64| first + j.rem_euclid(k) as usize;
+        if ja >= jb {
+            self.acc[face(ja)] += value * (b - a);
+            return;
+        }
+        self.acc[face(ja)] += value * sector * ((ja + 1) as f64 - ua);
+        self.acc[face(jb)] += value * sector * (ub - jb as f64);
+        // Whole sectors ja + 1 ..= jb - 1, wrapped: +value at the first, -value after the last.
+        let (mut start, mut count) = ((ja + 1).rem_euclid(k), jb - ja - 1);
+        while count > 0 {
+            let run = count.min(k - start);
+            self.diff[first + start as usize] += value;
+            if start + run < k {
+                self.diff[first + (start + run) as usize] -= value;
+            }
+            count -= run;
+            start = 0;
+        }
+        self.dirty[dirty] = true;
+    }
+
+    /// Add `sign ∫ (g(r(x)) - g_in) dx` over `x` in `[a, b]` for the line `r(x) = d / cos x`
+    /// at normal angle `alpha` (`k = sqrt(1 + d²)`), split at `ring`'s sector lines.
+    #[allow(clippy::too_many_arguments)]
+    fn curved(
+        &mut self,
+        base: usize,
+        ring: &crate::igloo::Ring,
+        alpha: f64,
+        a: f64,
+        b: f64,
+        g_in: f64,
+        k: f64,
+        sign: f64,
+    ) {
+        if !(b > a) {
+            return;
+        }
+        // ∫ g(d / cos x) dx = x - asin(sin x / k).
+        let anti = |x: f64| x * (1.0 - g_in) - (x.sin() / k).clamp(-1.0, 1.0).asin();
+        let first = base + ring.first_face as usize;
+        if ring.faces == 1 {
+            self.acc[first] += sign * (anti(b) - anti(a));
+            return;
+        }
+        let faces = ring.faces as i64;
+        let sector = ring.sector_angle();
+        let mut j = crate::math::floor_i64((alpha + a - ring.phi0) / sector);
+        let mut f0 = anti(a);
+        loop {
+            let x1 = (ring.phi0 + (j + 1) as f64 * sector - alpha).min(b);
+            let f1 = anti(x1);
+            self.acc[first + j.rem_euclid(faces) as usize] += sign * (f1 - f0);
+            if x1 >= b {
+                break;
+            }
+            (f0, j) = (f1, j + 1);
+        }
+    }
+
+    /// Finish: settle the whole-sector constants and call `visit(index, omega)` for every face
+    /// (`F` per hemisphere, hemisphere 0 first) with the solid angle covered there.
+    pub fn finish(&mut self, layout: &Layout, visit: &mut impl FnMut(usize, f64)) {
+        let (faces, rings) = (layout.face_count(), layout.rings().len());
+        for (slot, dirty) in self.dirty.iter_mut().enumerate() {
+            if !*dirty {
+                continue;
+            }
+            *dirty = false;
+            let ring = &layout.rings()[slot % rings];
+            let first = (slot / rings) * faces + ring.first_face as usize;
+            let sector = ring.sector_angle();
+            let mut run = 0.0;
+            for i in first..first + ring.faces as usize {
+                run += std::mem::take(&mut self.diff[i]);
+                self.acc[i] += run * sector;
+            }
+        }
+        for (i, omega) in self.acc.iter_mut().enumerate() {
+            visit(i, std::mem::take(omega));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::igloo::LayoutParams;
+    use crate::visibility::clip_above_triangle;
+    use glam::Vec3;
+
+    /// Per face, the outline integral of a clipped triangle equals the face-by-face integral of
+    /// [`polygon_coverage`]: triangles near and far, crossing the horizon, holding the top,
+    /// wound either way.
+    #[test]
+    fn edge_integrals_match_face_integrals() {
+        let mut state = 0x9e37_79b9u32;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        for f in [1u32, 16, 64, 256, 1024] {
+            let layout = Layout::new(LayoutParams::new(f)).unwrap();
+            let n = layout.face_count();
+            let mut cov = EdgeCoverage::default();
+            let (mut want, mut got) = (vec![0.0f64; n], vec![0.0f64; n]);
+            let mut checked = 0;
+            for case in 0..400 {
+                let centre = Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.2) * 3.0;
+                let size = [0.01, 0.3, 2.0][case % 3];
+                let tri = [0; 3]
+                    .map(|_| centre + Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * size);
+                let clipped = clip_above_triangle(tri);
+                let Some(poly) = Polygon::from_local(&clipped.corners[..clipped.count]) else {
+                    continue;
+                };
+                want.fill(0.0);
+                polygon_coverage(&layout, &poly, &mut |face, omega| {
+                    want[face] += omega as f64
+                });
+                cov.reset(&layout, 1);
+                let [a, b, c] = tri.map(|v| v.as_dvec3());
+                let sign = if a.dot(b.cross(c)) > 0.0 { 1.0 } else { -1.0 };
+                let k = clipped.count;
+                for e in 0..k {
+                    cov.edge(
+                        &layout,
+                        0,
+                        clipped.corners[e],
+                        clipped.corners[(e + 1) % k],
+                        sign,
+                    );
+                }
+                cov.finish(&layout, &mut |face, omega| got[face] = omega);
+                for face in 0..n {
+                    let omega = layout.faces()[face].solid_angle as f64;
+                    assert!(
+                        (got[face] - want[face]).abs() < 2e-6 * omega,
+                        "F={f} case {case} face {face}: {} vs {} (of {omega})",
+                        got[face],
+                        want[face]
+                    );
+                }
+                checked += 1;
+            }
+            assert!(
+                checked > 250,
+                "F={f}: only {checked} triangles above the horizon"
+            );
         }
     }
 }

@@ -94,6 +94,9 @@ pub struct Layout {
     /// Squared tangent-plane radii of the ring boundaries, `tan^2 theta_n`, for every ring but
     /// the last (whose boundary, the horizon, projects to infinity).
     radii_sq: Vec<f32>,
+    /// The same radii in double precision, per ring, with infinity for the last: what the
+    /// edge integrals of [`crate::coverage::EdgeCoverage`] clamp to.
+    radius_outer: Vec<f64>,
     faces: Vec<FaceGeometry>,
     face_ring: Vec<u32>,
     /// Ring lookup table over `u = 1 - cos θ` in `RING_BINS_PER_FACE * F` bins: the ring at
@@ -312,6 +315,17 @@ impl Layout {
                 ((1.0 - c * c) / (c * c)) as f32
             })
             .collect();
+        let radius_outer = rings
+            .iter()
+            .map(|r| {
+                let c = r.cos_outer;
+                if c > 0.0 {
+                    (1.0 - c * c).max(0.0).sqrt() / c
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
         let mut boundaries = Vec::with_capacity(first as usize);
         let mut faces = Vec::with_capacity(first as usize);
         let mut face_ring = Vec::with_capacity(first as usize);
@@ -380,6 +394,7 @@ impl Layout {
             construction: params.construction,
             rings,
             radii_sq,
+            radius_outer,
             faces,
             face_ring,
             boundaries,
@@ -415,6 +430,12 @@ impl Layout {
     /// Squared radii of the ring boundaries on the tangent plane (all but the horizon).
     pub fn radii_sq(&self) -> &[f32] {
         &self.radii_sq
+    }
+
+    /// Tangent-plane radius of each ring's outer boundary in double precision (infinity for the
+    /// last ring, whose outer boundary is the horizon).
+    pub fn ring_radii(&self) -> &[f64] {
+        &self.radius_outer
     }
 
     /// §2.2: the ring containing a tangent-plane point at squared distance `r_sq` from the

@@ -36,6 +36,29 @@ pub fn atan2(y: f32, x: f32) -> f32 {
     r.copysign(y)
 }
 
+/// `floor(x)` as an integer, by truncation: `f64::floor` is a libcall on baseline x86-64
+/// (no SSE4.1), and these run per face and per piece. For `|x| < 2^53`.
+#[inline]
+pub fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// [`floor_i64`] for `f32` (`|x| < 2^24`).
+#[inline]
+pub fn floor_f32_i64(x: f32) -> i64 {
+    let t = x as i64;
+    if (t as f32) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
 /// A symmetric 3x3 direction tensor `d dᵀ` (or a weighted mean of them) as xx, yy, zz, xy, xz,
 /// yz: the far fields keep one per cluster or voxel to know how segments are oriented.
 pub type Tensor = [f32; 6];

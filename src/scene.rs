@@ -43,6 +43,9 @@ pub struct Scene {
     segment_nodes: Vec<Node>,
     clusters: Vec<Cluster>,
     triangles: Vec<Triangle>,
+    /// Per triangle and edge (corner `k` to `k + 1`): the triangle across it, as
+    /// `index << 1 | reversed`, or `u32::MAX` (a border, or an edge of more than two).
+    triangle_neighbours: Vec<[u32; 3]>,
     triangle_nodes: Vec<Node>,
     density: Option<DensityGrid>,
 }
@@ -111,6 +114,8 @@ impl Scene {
             })
             .collect();
         let (triangle_nodes, torder) = accel::build(&tboxes);
+        let triangles: Vec<Triangle> = torder.iter().map(|&i| triangles[i as usize]).collect();
+        let triangle_neighbours = adjacency(&triangles);
         Ok(Scene {
             segments,
             segment_strand,
@@ -118,7 +123,8 @@ impl Scene {
             segment_ends,
             segment_nodes,
             clusters,
-            triangles: torder.iter().map(|&i| triangles[i as usize]).collect(),
+            triangles,
+            triangle_neighbours,
             triangle_nodes,
             density: None,
         })
@@ -188,8 +194,12 @@ impl Scene {
                 return false;
             }
             if n.is_leaf() {
-                for t in &self.triangles[n.first as usize..(n.first + n.count) as usize] {
-                    q.triangle(t);
+                for i in n.first..n.first + n.count {
+                    let i = i as usize;
+                    q.triangle(
+                        &self.triangles[i],
+                        Some((i as u32, &self.triangle_neighbours[i])),
+                    );
                 }
             }
             true
@@ -341,4 +351,40 @@ pub fn ambient_occlusion(layout: &Layout, point: ShadingPoint, visibility: &[f32
                 / (std::f32::consts::PI * std::f32::consts::PI)
         }
     }
+}
+
+/// Each triangle's neighbour across each edge: triangles meet where two corners are the same
+/// points (bit for bit, with -0 taken as 0), and an edge is shared only if exactly two
+/// triangles have it. `reversed` says the neighbour runs the edge the other way (a
+/// consistently wound mesh).
+fn adjacency(triangles: &[Triangle]) -> Vec<[u32; 3]> {
+    const NONE: u32 = u32::MAX;
+    let key = |v: Vec3| [v.x + 0.0, v.y + 0.0, v.z + 0.0].map(f32::to_bits);
+    /// An edge's corner keys (lower first), triangle, edge index, and whether it runs from
+    /// the lower corner to the upper.
+    type Edge = ([[u32; 3]; 2], u32, u8, bool);
+    let mut edges: Vec<Edge> = Vec::with_capacity(triangles.len() * 3);
+    for (t, tri) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (key(tri.v[k]), key(tri.v[(k + 1) % 3]));
+            if a == b {
+                continue;
+            }
+            let forward = a < b;
+            let (lo, hi) = if forward { (a, b) } else { (b, a) };
+            edges.push(([lo, hi], t as u32, k as u8, forward));
+        }
+    }
+    edges.sort_unstable_by_key(|e| e.0);
+    let mut out = vec![[NONE; 3]; triangles.len()];
+    for group in edges.chunk_by(|x, y| x.0 == y.0) {
+        if let [a, b] = group {
+            if a.1 != b.1 {
+                let reversed = (a.3 != b.3) as u32;
+                out[a.1 as usize][a.2 as usize] = b.1 << 1 | reversed;
+                out[b.1 as usize][b.2 as usize] = a.1 << 1 | reversed;
+            }
+        }
+    }
+    out
 }

@@ -30,7 +30,7 @@
 //!   mesh's back faces hide behind its front faces). Strand coverage that lies behind a triangle
 //!   covering part of the same face is not counted.
 
-use crate::coverage::{polygon_coverage, walk_segment, Polygon};
+use crate::coverage::{walk_segment, EdgeCoverage, Polygon};
 use crate::hash::{hash2, unit_float};
 use crate::igloo::Layout;
 use crate::projection::{clip_above, flip, project, Frame};
@@ -313,8 +313,33 @@ pub struct Workspace {
     head: Vec<u32>,
     links: Vec<(u32, u32)>,
     projected: Vec<Projected>,
+    /// Per projected triangle: what its outline integration needs.
+    outlines: Vec<Outline>,
+    edge_cov: EdgeCoverage,
+    /// Per scene triangle id: the query generation that last saw it and its projected index
+    /// in each hemisphere (for the shared-edge test).
+    mesh_slot: Vec<(u32, [u32; 2])>,
+    generation: u32,
+    /// Per hemisphere and ring: whether the triangles cover some face there in part.
+    partial_rings: Vec<bool>,
     pub(crate) stack: Vec<u32>,
 }
+
+/// A projected triangle's clipped outline, orientation and neighbours.
+#[derive(Clone, Copy, Debug)]
+struct Outline {
+    clipped: Clipped,
+    hemi: u8,
+    /// Its corners run counter-clockwise on the tangent plane.
+    ccw: bool,
+    /// The face it lies inside, with its solid angle, if it lies inside one.
+    single_face: Option<(usize, f64)>,
+    /// Per edge: `neighbour << 1 | reversed`, or `NONE`.
+    neighbours: [u32; 3],
+}
+
+/// Covered fractions within this of 0 or 1 are taken as exactly 0 or 1.
+const COVER_SNAP: f64 = 1e-6;
 
 const NONE: u32 = u32::MAX;
 /// A segment's `p0` is the first point of its strand.
@@ -380,6 +405,13 @@ impl<'a> Query<'a> {
         ws.head.resize(n, NONE);
         ws.links.clear();
         ws.projected.clear();
+        ws.outlines.clear();
+        // A new generation: the mesh slots of earlier queries no longer match.
+        ws.generation = ws.generation.wrapping_add(1);
+        if ws.generation == 0 {
+            ws.mesh_slot.clear();
+            ws.generation = 1;
+        }
         ws.touched.clear();
         Query {
             layout,
@@ -423,31 +455,44 @@ impl<'a> Query<'a> {
         }
     }
 
-    /// Add an opaque triangle.
-    pub(crate) fn triangle(&mut self, tri: &Triangle) {
-        let [a, b, c] = tri.v.map(|v| self.local(v));
-        let n = (b - a).cross(c - a);
+    /// Add an opaque triangle. `mesh` names it within its scene, with its neighbours across
+    /// its three edges ([`crate::Scene`]'s adjacency): edges it shares with another triangle of
+    /// this query then cancel and are not integrated. Without it every edge is integrated.
+    pub(crate) fn triangle(&mut self, tri: &Triangle, mesh: Option<(u32, &[u32; 3])>) {
+        // Culled in world space first: most triangles of a closed mesh face away.
+        let [wa, wb, wc] = tri.v.map(|v| v - self.point.position);
+        let n = (wb - wa).cross(wc - wa);
         // A triangle without area hides nothing (and its closest point would be 0 / 0).
         if !(n.length_squared() > 0.0) {
             return;
         }
+        if !tri.two_sided && n.dot(wa) >= 0.0 {
+            return; // the point sees its back
+        }
+        let [a, b, c] = [wa, wb, wc].map(|v| self.frame.to_local(v));
         if self.opts.max_distance.is_finite() {
             let d = closest_on_triangle(a, b, c).length();
             if !(d <= self.opts.max_distance) {
                 return;
             }
         }
-        if !tri.two_sided && n.dot(a) >= 0.0 {
-            return; // the point sees its back
-        }
         self.stats.triangles += 1;
+        let (id, neighbours) = mesh.map_or((NONE, [NONE; 3]), |(id, nb)| (id, *nb));
+        if id != NONE {
+            let slots = &mut self.ws.mesh_slot;
+            if slots.len() <= id as usize {
+                slots.resize(id as usize + 1, (0, [NONE; 2]));
+            }
+            slots[id as usize] = (self.ws.generation, [NONE; 2]);
+        }
         for hemi in 0..self.hemispheres() {
             let (a, b, c) = if hemi == 0 {
                 (a, b, c)
             } else {
                 (flip(a), flip(b), flip(c))
             };
-            let Some(poly) = clip_polygon_above([a, b, c]) else {
+            let clipped = clip_above_triangle([a, b, c]);
+            let Some(poly) = Polygon::from_local(&clipped.corners[..clipped.count]) else {
                 continue;
             };
             let nn = (b - a).cross(c - a);
@@ -457,21 +502,129 @@ impl<'a> Query<'a> {
                 normal: nn,
                 offset: nn.dot(a),
             });
-            let base = hemi * self.faces;
-            let layout = self.layout;
-            let ws = &mut *self.ws;
-            polygon_coverage(layout, &poly, &mut |face, omega| {
-                let f = base + face;
-                ws.tri_cov[f] += omega / layout.faces()[face].solid_angle;
-                ws.links.push((idx, ws.head[f]));
-                ws.head[f] = ws.links.len() as u32 - 1;
+            // Counter-clockwise on the tangent plane when the triple product is positive (the
+            // clip keeps the orientation; front faces of a closed mesh all turn one way).
+            let ccw = a.as_dvec3().dot(b.as_dvec3().cross(c.as_dvec3())) > 0.0;
+            self.ws.outlines.push(Outline {
+                clipped,
+                hemi: hemi as u8,
+                ccw,
+                single_face: poly.single_face(self.layout),
+                neighbours,
             });
+            if id != NONE {
+                self.ws.mesh_slot[id as usize].1[hemi] = idx;
+            }
         }
     }
 
-    /// Close the triangle pass: each face starts with the visibility the triangles leave it.
+    /// Whether edge `k` of outline `i` cancels against the same edge of a neighbouring
+    /// triangle of this query: both integrate their edges (neither lies inside one face) in
+    /// the same hemisphere and traverse the edge in opposite directions on the tangent plane.
+    fn cancels(&self, i: usize, k: usize) -> bool {
+        let o = &self.ws.outlines[i];
+        let nb = o.neighbours[k];
+        if nb == NONE || o.single_face.is_some() {
+            return false;
+        }
+        let (other, reversed) = ((nb >> 1) as usize, nb & 1 == 1);
+        let Some(&(generation, idx)) = self.ws.mesh_slot.get(other) else {
+            return false;
+        };
+        let j = idx[o.hemi as usize];
+        if generation != self.ws.generation || j == NONE {
+            return false;
+        }
+        let u = &self.ws.outlines[j as usize];
+        // The edge runs the opposite way in the neighbour's corner order exactly when the
+        // mesh's winding is consistent across it; turned once more by each one's orientation.
+        u.single_face.is_none() && (u.ccw == o.ccw) == reversed
+    }
+
+    /// Close the triangle pass: integrate the triangles' outlines (each edge that does not
+    /// cancel), link each face the triangles cover in part to the triangles that may cover it
+    /// (for the strands-behind test), and start each face with the visibility they leave it.
     pub(crate) fn begin_strands(&mut self) {
-        for (v, &t) in self.ws.vis.iter_mut().zip(&self.ws.tri_cov) {
+        if self.ws.outlines.is_empty() {
+            self.ws.vis.fill(1.0);
+            return;
+        }
+        let layout = self.layout;
+        let mut cov = std::mem::take(&mut self.ws.edge_cov);
+        cov.reset(layout, self.hemispheres());
+        for i in 0..self.ws.outlines.len() {
+            let o = self.ws.outlines[i];
+            let hemi = o.hemi as usize;
+            if let Some((face, omega)) = o.single_face {
+                cov.add(layout, hemi, face, omega);
+                continue;
+            }
+            let c = &o.clipped;
+            let sign = if o.ccw { 1.0 } else { -1.0 };
+            for e in 0..c.count {
+                let k = c.edge_of[e] as usize;
+                if k != CLIP_EDGE as usize && self.cancels(i, k) {
+                    continue;
+                }
+                cov.edge(
+                    layout,
+                    hemi,
+                    c.corners[e],
+                    c.corners[(e + 1) % c.count],
+                    sign,
+                );
+            }
+        }
+        let faces = layout.faces();
+        let per = self.faces;
+        let tri_cov = &mut self.ws.tri_cov;
+        cov.finish(layout, &mut |f, omega| {
+            let t = omega / faces[f % per].solid_angle as f64;
+            // Rounding leaves a face the outline misses, or fills, a few ulps off 0 or 1.
+            tri_cov[f] = if t < COVER_SNAP {
+                0.0
+            } else if t > 1.0 - COVER_SNAP && t < 1.0 {
+                1.0
+            } else {
+                t as f32
+            };
+        });
+        self.ws.edge_cov = cov;
+        let hemispheres = self.hemispheres();
+        let ws = &mut *self.ws;
+        // Rings holding a face the triangles cover in part: only those need links.
+        let rings = layout.rings();
+        ws.partial_rings.clear();
+        ws.partial_rings
+            .resize(rings.len() * hemispheres, false);
+        for (f, &t) in ws.tri_cov.iter().enumerate() {
+            if t > 0.0 && t < 1.0 {
+                ws.partial_rings[(f / per) * rings.len() + layout.ring_of_face(f % per)] = true;
+            }
+        }
+        for (idx, o) in ws.outlines.iter().enumerate() {
+            let base = o.hemi as usize * per;
+            let partial = &ws.partial_rings[o.hemi as usize * rings.len()..][..rings.len()];
+            if let Some((face, _)) = o.single_face {
+                if partial[layout.ring_of_face(face)] {
+                    let f = base + face;
+                    ws.links.push((idx as u32, ws.head[f]));
+                    ws.head[f] = ws.links.len() as u32 - 1;
+                }
+                continue;
+            }
+            let mut link = |face: usize| {
+                let f = base + face;
+                if ws.tri_cov[f] > 0.0 && ws.tri_cov[f] < 1.0 {
+                    ws.links.push((idx as u32, ws.head[f]));
+                    ws.head[f] = ws.links.len() as u32 - 1;
+                }
+            };
+            ws.projected[idx]
+                .poly
+                .faces_in_bounds(layout, partial, &mut link);
+        }
+        for (v, &t) in ws.vis.iter_mut().zip(&ws.tri_cov) {
             *v = (1.0 - t).max(0.0);
         }
     }
@@ -841,26 +994,52 @@ impl<'a> Query<'a> {
     }
 }
 
-/// Clip a local triangle to just above the horizon, as a tangent-plane polygon.
-pub(crate) fn clip_polygon_above(tri: [Vec3; 3]) -> Option<Polygon> {
-    let eps =
-        crate::projection::HORIZON_EPSILON * (tri[0].length() + tri[1].length() + tri[2].length());
-    let mut out = [Vec3::ZERO; Polygon::MAX];
-    let mut n = 0;
+/// A local triangle clipped to just above the horizon: at most four corners, and for each edge
+/// (corner `i` to `i + 1`) the triangle edge it lies on (`0..3`, edge `k` running from corner
+/// `k` to `k + 1`), or [`CLIP_EDGE`] for the cut along the horizon.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Clipped {
+    pub corners: [Vec3; Polygon::MAX],
+    pub edge_of: [u8; Polygon::MAX],
+    pub count: usize,
+}
+
+/// [`Clipped::edge_of`] for the edge along the horizon.
+pub(crate) const CLIP_EDGE: u8 = 3;
+
+/// Clip a local triangle to the directions at least `HORIZON_EPSILON` (in elevation, roughly)
+/// above the horizon. Whether a corner is kept depends on that corner alone, and where an edge
+/// is cut on that edge's two corners alone (interpolated from the kept one), so two triangles
+/// sharing an edge clip it identically: their contributions along it cancel exactly.
+pub(crate) fn clip_above_triangle(tri: [Vec3; 3]) -> Clipped {
+    let eps = crate::projection::HORIZON_EPSILON;
+    let above = tri.map(|v| v.z - eps * v.length());
+    let mut out = Clipped::default();
     for i in 0..3 {
-        let (p, q) = (tri[i], tri[(i + 1) % 3]);
-        let (dp, dq) = (p.z - eps, q.z - eps);
+        let j = (i + 1) % 3;
+        let (p, q, dp, dq) = (tri[i], tri[j], above[i], above[j]);
         if dp >= 0.0 {
-            out[n] = p;
-            n += 1;
-        }
-        if (dp >= 0.0) != (dq >= 0.0) {
-            let x = p + (q - p) * (dp / (dp - dq));
-            out[n] = Vec3::new(x.x, x.y, eps);
-            n += 1;
+            out.corners[out.count] = p;
+            out.edge_of[out.count] = i as u8;
+            out.count += 1;
+            if dq < 0.0 {
+                out.corners[out.count] = p + (q - p) * (dp / (dp - dq));
+                out.edge_of[out.count] = CLIP_EDGE;
+                out.count += 1;
+            }
+        } else if dq >= 0.0 {
+            out.corners[out.count] = q + (p - q) * (dq / (dq - dp));
+            out.edge_of[out.count] = i as u8;
+            out.count += 1;
         }
     }
-    Polygon::from_local(&out[..n])
+    out
+}
+
+/// Clip a local triangle to just above the horizon, as a tangent-plane polygon.
+pub(crate) fn clip_polygon_above(tri: [Vec3; 3]) -> Option<Polygon> {
+    let c = clip_above_triangle(tri);
+    Polygon::from_local(&c.corners[..c.count])
 }
 
 /// Clip a segment to the ball of radius `r` around the origin.
@@ -975,7 +1154,7 @@ pub fn visibility_brute_force(
     triangles.iter().try_for_each(Triangle::validate)?;
     let mut q = Query::new(layout, point, opts, ws);
     for t in triangles {
-        q.triangle(t);
+        q.triangle(t, None);
     }
     q.begin_strands();
     for (i, s) in segments.iter().enumerate() {

@@ -103,6 +103,85 @@ fn scene_without_aggregation_equals_brute_force() {
     }
 }
 
+/// A prepared scene integrates only the outline of a mesh (edges two triangles of a query
+/// share cancel); the brute force integrates every edge. Both must agree face by face: on a
+/// closed sphere seen from outside, near and far, on and off strands, and on an open two-sided
+/// sheet whose triangles are wound both ways.
+#[test]
+fn mesh_outlines_equal_every_edge() {
+    let mut tris = igloo::builtin::uv_sphere(Vec3::new(0.2, -0.1, 0.3), 0.9, 12);
+    // A folded, two-sided sheet: every other triangle wound the other way.
+    let (n, y) = (6, 1.3);
+    let at = |i: u32, j: u32| {
+        let (u, v) = (
+            i as f32 / n as f32 * 3.0 - 1.5,
+            j as f32 / n as f32 * 3.0 - 1.5,
+        );
+        Vec3::new(u, y + 0.3 * (2.0 * u).sin() * v.cos(), v)
+    };
+    for i in 0..n {
+        for j in 0..n {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            let flip = (i + j) % 2 == 1;
+            tris.push(Triangle {
+                v: if flip { [a, c, b] } else { [a, b, c] },
+                two_sided: true,
+            });
+            tris.push(Triangle {
+                v: [a, c, d],
+                two_sided: true,
+            });
+        }
+    }
+    let strands = hair(60);
+    let segs: Vec<(u32, Segment)> = strands.segments().collect();
+    let ids: Vec<u32> = segs.iter().map(|s| s.0).collect();
+    let segs: Vec<Segment> = segs.iter().map(|s| s.1).collect();
+    let scene = Scene::new(strands.clone(), tris.clone()).unwrap();
+    let mut ws = Workspace::default();
+    let mut points = Vec::new();
+    for i in 0..24 {
+        let a = i as f32 * 2.399_963;
+        let d = Vec3::new(a.cos(), ((i as f32 + 0.5) / 12.0) - 1.0, a.sin()).normalize();
+        // On the sphere, just off it, well away, and inside the sheet's fold.
+        points.push(ShadingPoint::surface(
+            Vec3::new(0.2, -0.1, 0.3) + d * 0.9,
+            d,
+        ));
+        points.push(ShadingPoint::strand(
+            Vec3::new(0.2, -0.1, 0.3) + d * (1.0 + 0.05 * i as f32),
+            d.cross(Vec3::Y).normalize(),
+            None,
+        ));
+        points.push(ShadingPoint::surface(d * 4.0, -d));
+    }
+    points.push(ShadingPoint::strand(
+        Vec3::new(0.1, 1.35, 0.2),
+        Vec3::X,
+        None,
+    ));
+    for f in [64, 256] {
+        let l = Layout::new(LayoutParams::new(f)).unwrap();
+        let (mut a, mut b) = (vec![0.0; 2 * f as usize], vec![0.0; 2 * f as usize]);
+        for opts in [
+            Options::default(),
+            Options {
+                max_distance: 0.8,
+                ..Default::default()
+            },
+        ] {
+            for p in &points {
+                scene.visibility(&l, *p, &opts, &mut ws, &mut a).unwrap();
+                visibility_brute_force(&l, *p, &segs, Some(&ids), &tris, &opts, &mut ws, &mut b)
+                    .unwrap();
+                for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                    assert!((x - y).abs() < 2e-5, "F={f} {p:?} face {i}: {x} vs {y}");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn far_field_aggregation_is_close_and_examines_fewer_segments() {
     let strands = hair(3000);

@@ -398,7 +398,7 @@ fn memory_row() -> Row {
     Row {
         figure,
         igloo: format!(
-            "peak {} = {:.2}x raw; retained {} = {:.2}x (includes the strands it keeps, input {}; density grid {}){}",
+            "peak {} = {:.2}x raw; retained {} = {:.2}x (the strands, input {}, are moved in and freed during the build; density grid {}){}",
             megabytes(igloo.peak),
             x(igloo.peak),
             megabytes(igloo.retained),

@@ -56,34 +56,44 @@ pub fn walk(nodes: &[Node], stack: &mut Vec<u32>, mut visit: impl FnMut(usize, &
     }
 }
 
-/// Primitives per leaf at most.
-const LEAF_SIZE: usize = 4;
+/// Primitives per leaf at most. Eight rather than four halves the nodes and their cluster
+/// statistics (0.35 instead of 0.69 nodes per segment: a 100,000-strand scene retains 240 MB
+/// instead of 320 MB) at no cost per query (callgrind: -0.4% on the built-in scene).
+const LEAF_SIZE: usize = 8;
 
 /// Build a BVH over primitives with the given boxes. Returns the nodes (root first) and the
 /// primitive order (`order[i]` = original index of the i-th primitive in leaf order).
 /// Splits the longest axis of the centroids' bounds at its middle (the object median when
 /// that leaves a side empty): hair segments are small and evenly sized, where such a split is
 /// as good as SAH, and a two-pointer partition builds in linear-log time with no sort.
-pub fn build(boxes: &[(Vec3, Vec3)]) -> (Vec<Node>, Vec<u32>) {
-    let mut order: Vec<u32> = (0..boxes.len() as u32).collect();
-    let centroids: Vec<Vec3> = boxes.iter().map(|(a, b)| (*a + *b) * 0.5).collect();
-    let mut nodes = Vec::with_capacity(2 * boxes.len() / LEAF_SIZE + 1);
+///
+/// `bounds(i)` gives primitive `i`'s box, computed on demand: a table of boxes for millions of
+/// segments would be most of a build's peak memory.
+pub fn build(count: usize, bounds: impl Fn(usize) -> (Vec3, Vec3)) -> (Vec<Node>, Vec<u32>) {
+    let mut order: Vec<u32> = (0..count as u32).collect();
+    let centroids: Vec<Vec3> = (0..count)
+        .map(|i| {
+            let (a, b) = bounds(i);
+            (a + b) * 0.5
+        })
+        .collect();
+    let mut nodes = Vec::with_capacity(2 * count / LEAF_SIZE + 1);
     nodes.push(Node {
         min: Vec3::ZERO,
         max: Vec3::ZERO,
         first: 0,
         count: 0,
     });
-    if boxes.is_empty() {
+    if count == 0 {
         return (Vec::new(), order);
     }
     // Iterative build: (node index, start, end).
-    let mut work = vec![(0usize, 0usize, boxes.len())];
+    let mut work = vec![(0usize, 0usize, count)];
     while let Some((ni, start, end)) = work.pop() {
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         let (mut clo, mut chi) = (lo, hi);
         for &i in &order[start..end] {
-            let (a, b) = boxes[i as usize];
+            let (a, b) = bounds(i as usize);
             lo = lo.min(a);
             hi = hi.max(b);
             let c = centroids[i as usize];
@@ -157,8 +167,8 @@ pub struct Cluster {
 }
 
 /// Compute every node's cluster statistics bottom-up from per-primitive `(midpoint, sigma,
-/// unit direction)` given in leaf order.
-pub fn clusters(nodes: &[Node], prims: &[(Vec3, f32, Vec3)]) -> Vec<Cluster> {
+/// unit direction)`, `prim(i)` for the `i`-th primitive in leaf order.
+pub fn clusters(nodes: &[Node], prim: impl Fn(usize) -> (Vec3, f32, Vec3)) -> Vec<Cluster> {
     let mut out = vec![Cluster::default(); nodes.len()];
     // Children always come after their parent, so a reverse sweep is bottom-up.
     for ni in (0..nodes.len()).rev() {
@@ -172,7 +182,8 @@ pub fn clusters(nodes: &[Node], prims: &[(Vec3, f32, Vec3)]) -> Vec<Cluster> {
             }
         };
         if n.is_leaf() {
-            for &(m, s, d) in &prims[n.first as usize..(n.first + n.count) as usize] {
+            for i in n.first as usize..(n.first + n.count) as usize {
+                let (m, s, d) = prim(i);
                 add(s, m, crate::math::outer(d));
             }
         } else {

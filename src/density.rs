@@ -56,8 +56,14 @@ impl DensityGrid {
         let dims = (((hi - lo) / voxel).ceil().as_uvec3() + UVec3::splat(2)).max(UVec3::ONE);
         let n = (dims.x * dims.y * dims.z) as usize;
         let mut sigma = vec![0.0f32; n];
-        let mut tensor = vec![[0.0f32; 6]; n];
+        // Level 0 keeps no tensor (level 1's serves it), so the directions are summed straight
+        // into level 1's voxels, with the mass they carry: a level-0 tensor table would be six
+        // times the densities, and most of a prepared scene's peak memory.
+        let dims1 = (dims + UVec3::ONE) / 2;
+        let n1 = (dims1.x * dims1.y * dims1.z) as usize;
+        let (mut mass1, mut tensor1) = (vec![0.0f32; n1], vec![[0.0f32; 6]; n1]);
         let idx = |c: UVec3| ((c.z * dims.y + c.y) * dims.x + c.x) as usize;
+        let idx1 = |c: UVec3| ((c.z * dims1.y + c.y) * dims1.x + c.x) as usize;
         for seg in segments {
             let d = seg.p1 - seg.p0;
             let len = d.length();
@@ -73,33 +79,38 @@ impl DensityGrid {
             for k in 0..steps {
                 let p = seg.p0 + d * ((k as f32 + 0.5) / steps as f32);
                 let c = ((p - origin) / voxel).as_uvec3().min(dims - UVec3::ONE);
-                let i = idx(c);
-                sigma[i] += mass;
-                for (a, b) in tensor[i].iter_mut().zip(&t) {
+                sigma[idx(c)] += mass;
+                let j = idx1(c / 2);
+                mass1[j] += mass;
+                for (a, b) in tensor1[j].iter_mut().zip(&t) {
                     *a += mass * b;
                 }
             }
         }
         let volume = voxel * voxel * voxel;
-        for (s, t) in sigma.iter_mut().zip(tensor.iter_mut()) {
-            if *s > 0.0 {
+        for s in sigma.iter_mut() {
+            *s /= volume;
+        }
+        for (m, t) in mass1.iter().zip(tensor1.iter_mut()) {
+            if *m > 0.0 {
                 for x in t.iter_mut() {
-                    *x /= *s;
+                    *x /= *m;
                 }
             }
-            *s /= volume;
         }
         let mut levels = vec![Level {
             dims,
             voxel,
             sigma,
-            tensor,
+            tensor: Vec::new(),
         }];
+        let mut level1 = downsample(&levels[0]);
+        level1.tensor = tensor1;
+        levels.push(level1);
         while levels.last().unwrap().dims.max_element() > 1 {
             let prev = levels.last().unwrap();
             levels.push(downsample(prev));
         }
-        levels[0].tensor = Vec::new();
         DensityGrid { origin, levels }
     }
 
@@ -192,8 +203,10 @@ fn downsample(l: &Level) -> Level {
                 }
                 let j = (((z / 2) * dims.y + y / 2) * dims.x + x / 2) as usize;
                 sigma[j] += s;
-                for (a, b) in tensor[j].iter_mut().zip(&l.tensor[i]) {
-                    *a += s * b;
+                if let Some(t) = l.tensor.get(i) {
+                    for (a, b) in tensor[j].iter_mut().zip(t) {
+                        *a += s * b;
+                    }
                 }
             }
         }

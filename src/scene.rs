@@ -79,41 +79,35 @@ impl Scene {
         }
         strands.validate()?;
         triangles.iter().try_for_each(Triangle::validate)?;
-        let (strand_of, segs): (Vec<u32>, Vec<Segment>) = strands.segments().unzip();
-        let boxes: Vec<(Vec3, Vec3)> = segs
-            .iter()
-            .map(|s| {
-                let r = Vec3::splat(s.width * 0.5);
-                (s.p0.min(s.p1) - r, s.p0.max(s.p1) + r)
-            })
+        // Built for a small peak: the strands are dropped once their segments are out, boxes
+        // and cluster inputs are computed on demand, and the arrays go into leaf order in place.
+        let (mut segment_strand, mut segments): (Vec<u32>, Vec<Segment>) =
+            strands.segments().unzip();
+        drop(strands);
+        let mut segment_ends: Vec<u8> = (0..segments.len())
+            .map(|i| end_flags(&segment_strand, i))
             .collect();
-        let (segment_nodes, order) = accel::build(&boxes);
-        let segments: Vec<Segment> = order.iter().map(|&i| segs[i as usize]).collect();
-        let segment_strand = order.iter().map(|&i| strand_of[i as usize]).collect();
-        let segment_ends = order
-            .iter()
-            .map(|&i| end_flags(&strand_of, i as usize))
-            .collect();
-        let prims: Vec<(Vec3, f32, Vec3)> = segments
-            .iter()
-            .map(|s| {
-                let d = s.p1 - s.p0;
-                let l = d.length();
-                let dir = if l > 0.0 { d / l } else { Vec3::X };
-                ((s.p0 + s.p1) * 0.5, s.opacity * s.width * l, dir)
-            })
-            .collect();
-        let clusters = accel::clusters(&segment_nodes, &prims);
-        let tboxes: Vec<(Vec3, Vec3)> = triangles
-            .iter()
-            .map(|t| {
-                (
-                    t.v[0].min(t.v[1]).min(t.v[2]),
-                    t.v[0].max(t.v[1]).max(t.v[2]),
-                )
-            })
-            .collect();
-        let (triangle_nodes, torder) = accel::build(&tboxes);
+        let (segment_nodes, order) = accel::build(segments.len(), |i| {
+            let s = &segments[i];
+            let r = Vec3::splat(s.width * 0.5);
+            (s.p0.min(s.p1) - r, s.p0.max(s.p1) + r)
+        });
+        let mut done = Vec::new();
+        permute(&mut segments, &order, &mut done);
+        permute(&mut segment_strand, &order, &mut done);
+        permute(&mut segment_ends, &order, &mut done);
+        drop(done);
+        let clusters = accel::clusters(&segment_nodes, |i| {
+            let s = &segments[i];
+            let d = s.p1 - s.p0;
+            let l = d.length();
+            let dir = if l > 0.0 { d / l } else { Vec3::X };
+            ((s.p0 + s.p1) * 0.5, s.opacity * s.width * l, dir)
+        });
+        let (triangle_nodes, torder) = accel::build(triangles.len(), |i| {
+            let v = &triangles[i].v;
+            (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]))
+        });
         let triangles: Vec<Triangle> = torder.iter().map(|&i| triangles[i as usize]).collect();
         let triangle_neighbours = adjacency(&triangles);
         Ok(Scene {
@@ -349,6 +343,30 @@ pub fn ambient_occlusion(layout: &Layout, point: ShadingPoint, visibility: &[f32
                 .map(|(v, g)| v * g.sine_integral)
                 .sum::<f32>()
                 / (std::f32::consts::PI * std::f32::consts::PI)
+        }
+    }
+}
+
+/// Reorder `v` in place so that `v[i]` becomes the old `v[order[i]]` (`order` a permutation),
+/// following its cycles; `done` is scratch.
+fn permute<T: Copy>(v: &mut [T], order: &[u32], done: &mut Vec<bool>) {
+    done.clear();
+    done.resize(v.len(), false);
+    for start in 0..v.len() {
+        if done[start] {
+            continue;
+        }
+        let first = v[start];
+        let mut j = start;
+        loop {
+            done[j] = true;
+            let k = order[j] as usize;
+            if k == start {
+                v[j] = first;
+                break;
+            }
+            v[j] = v[k];
+            j = k;
         }
     }
 }

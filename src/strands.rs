@@ -95,7 +95,8 @@ impl Strands {
                     Segment {
                         p0: self.points[i],
                         p1: self.points[i + 1],
-                        width: 0.5 * (self.widths[i] + self.widths[i + 1]),
+                        // Halves first: the sum of two widths near f32::MAX would overflow (halving is exact).
+                        width: 0.5 * self.widths[i] + 0.5 * self.widths[i + 1],
                         opacity: self.opacities[s],
                     },
                 )

@@ -595,8 +595,7 @@ impl<'a> Query<'a> {
         // Rings holding a face the triangles cover in part: only those need links.
         let rings = layout.rings();
         ws.partial_rings.clear();
-        ws.partial_rings
-            .resize(rings.len() * hemispheres, false);
+        ws.partial_rings.resize(rings.len() * hemispheres, false);
         for (f, &t) in ws.tri_cov.iter().enumerate() {
             if t > 0.0 && t < 1.0 {
                 ws.partial_rings[(f / per) * rings.len() + layout.ring_of_face(f % per)] = true;

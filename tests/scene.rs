@@ -462,3 +462,26 @@ fn density_far_field_is_close_to_full() {
         )
         .is_err());
 }
+
+/// Two valid widths near `f32::MAX` have a mean that their sum would overflow: the segment's
+/// width must stay finite, so the scene and the brute force both take the strand.
+#[test]
+fn widths_near_the_float_limit_average_without_overflow() {
+    let strands = Strands {
+        points: vec![Vec3::new(0.0, 1.0, -1.0), Vec3::new(0.0, 1.0, 1.0)],
+        counts: vec![2],
+        widths: vec![1.7e38, f32::MAX],
+        opacities: vec![1.0],
+    };
+    let segs: Vec<Segment> = strands.segments().map(|s| s.1).collect();
+    assert!(segs[0].width.is_finite(), "width {}", segs[0].width);
+    let scene = Scene::new(strands, Vec::new()).unwrap();
+    let l = Layout::new(LayoutParams::new(64)).unwrap();
+    let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
+    let (mut a, mut b) = (vec![0.0; 64], vec![0.0; 64]);
+    let mut ws = Workspace::default();
+    scene.visibility(&l, p, &Options::default(), &mut ws, &mut a).unwrap();
+    visibility_brute_force(&l, p, &segs, None, &[], &Options::default(), &mut ws, &mut b)
+        .unwrap();
+    assert_eq!(a, b);
+}

@@ -4,8 +4,8 @@
 //! In the child: `base` is the resident set before anything is built; the built-in scene's
 //! hair is generated (the input, as a host would hold it), the peak counter is reset
 //! (`/proc/self/clear_refs`), the scene is built, and `peak` is the high-water mark then, less
-//! `base`. igloo's scene keeps the strands (they are moved into it), so its peak and what it
-//! retains include them; Embree copies the geometry into its own buffers, so its input is
+//! `base`. The strands are moved into igloo's scene, which frees them once it has their
+//! segments, so its peak includes them until then; Embree copies the geometry into its own buffers, so its input is
 //! dropped before `retained` is read, and its peak includes the input held during the build.
 
 use crate::scaling;

@@ -27,7 +27,7 @@ pub fn builtin(strands: u32) -> BuiltinScene {
     })
 }
 
-/// igloo's prepared scene as the render host builds it (it keeps the strands).
+/// igloo's prepared scene as the render host builds it (the strands are moved in).
 pub fn igloo_scene(b: BuiltinScene) -> Scene {
     Scene::new(b.strands, b.triangles)
         .expect("the built-in scene is valid")

@@ -95,8 +95,7 @@ impl Strands {
                     Segment {
                         p0: self.points[i],
                         p1: self.points[i + 1],
-                        // Halves first: the sum of two widths near f32::MAX would overflow (halving is exact).
-                        width: 0.5 * self.widths[i] + 0.5 * self.widths[i + 1],
+                        width: mean_width(self.widths[i], self.widths[i + 1]),
                         opacity: self.opacities[s],
                     },
                 )
@@ -228,5 +227,19 @@ impl Default for HairBallParams {
             gravity: 0.03,
             seed: 1,
         }
+    }
+}
+
+/// The width of a segment between vertices of widths `a` and `b` (finite, `> 0`): their mean,
+/// finite and `> 0` too. `(a + b) / 2` except where the sum overflows (widths near `f32::MAX`),
+/// where the halves are added instead; halving first everywhere would round the smallest
+/// subnormal widths to zero.
+#[inline]
+pub fn mean_width(a: f32, b: f32) -> f32 {
+    let sum = a + b;
+    if sum.is_finite() {
+        0.5 * sum
+    } else {
+        0.5 * a + 0.5 * b
     }
 }

@@ -475,6 +475,13 @@ fn widths_near_the_float_limit_average_without_overflow() {
     };
     let segs: Vec<Segment> = strands.segments().map(|s| s.1).collect();
     assert!(segs[0].width.is_finite(), "width {}", segs[0].width);
+    // And at the other end: the smallest subnormal widths must not round to zero.
+    let tiny = Strands {
+        widths: vec![1e-45, 1e-45],
+        ..strands.clone()
+    };
+    let w = tiny.segments().next().unwrap().1.width;
+    assert!(w > 0.0, "width {w}");
     let scene = Scene::new(strands, Vec::new()).unwrap();
     let l = Layout::new(LayoutParams::new(64)).unwrap();
     let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);

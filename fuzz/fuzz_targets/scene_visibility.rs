@@ -212,7 +212,7 @@ fn reference(
                 segments.push(igloo::Segment {
                     p0: v(s.points[k]),
                     p1: v(s.points[k + 1]),
-                    width: 0.5 * w(k) + 0.5 * w(k + 1),
+                    width: igloo::strands::mean_width(w(k), w(k + 1)),
                     opacity,
                 });
                 ids.push(i as u32);

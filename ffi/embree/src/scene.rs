@@ -211,7 +211,13 @@ impl EmbreeScene {
             // ends: exactly the capsule. Sharing vertices would give cones between differing
             // vertex widths, and neighbour flags drop a segment's begin sphere.
             for k in 0..points.len() - 1 {
-                let width = 0.5 * widths[k] + 0.5 * widths[k + 1];
+                // igloo's `strands::mean_width` (this crate stays independent of igloo).
+                let sum = widths[k] + widths[k + 1];
+                let width = if sum.is_finite() {
+                    0.5 * sum
+                } else {
+                    0.5 * widths[k] + 0.5 * widths[k + 1]
+                };
                 let r = 0.5 * width;
                 if r <= 0.0 {
                     continue;

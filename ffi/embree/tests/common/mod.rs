@@ -103,7 +103,7 @@ impl HairBall {
                     s as u32,
                     self.points[i],
                     self.points[i + 1],
-                    0.5 * self.widths[i] + 0.5 * self.widths[i + 1],
+                    0.5 * (self.widths[i] + self.widths[i + 1]),
                     self.opacities[s],
                 ));
             }

@@ -316,10 +316,9 @@ pub struct Workspace {
     /// Per projected triangle: what its outline integration needs.
     outlines: Vec<Outline>,
     edge_cov: EdgeCoverage,
-    /// Per scene triangle id: the query generation that last saw it and its projected index
-    /// in each hemisphere (for the shared-edge test).
-    mesh_slot: Vec<(u32, [u32; 2])>,
-    generation: u32,
+    /// Per scene triangle id seen by this query: its outline in each hemisphere (for the
+    /// shared-edge test).
+    mesh_slot: IdMap,
     /// Per hemisphere and ring: whether the triangles cover some face there in part.
     partial_rings: Vec<bool>,
     pub(crate) stack: Vec<u32>,
@@ -336,6 +335,75 @@ struct Outline {
     single_face: Option<(usize, f64)>,
     /// Per edge: `neighbour << 1 | reversed`, or `NONE`.
     neighbours: [u32; 3],
+}
+
+/// A small map from triangle ids to their outlines in each hemisphere, for one query: open
+/// addressing over a power-of-two table that grows with the triangles the query sees (a table
+/// indexed by id would grow with the scene, per thread).
+#[derive(Clone, Debug, Default)]
+struct IdMap {
+    keys: Vec<u32>,
+    values: Vec<[u32; 2]>,
+    len: usize,
+}
+
+impl IdMap {
+    fn clear(&mut self) {
+        self.keys.fill(NONE);
+        self.len = 0;
+    }
+
+    fn slot(&self, id: u32) -> usize {
+        let bits = self.keys.len().trailing_zeros();
+        (id.wrapping_mul(0x9e37_79b1) >> (32 - bits)) as usize
+    }
+
+    /// The entry of `id` (ids are never `NONE`), made `[NONE; 2]` if new.
+    fn entry(&mut self, id: u32) -> &mut [u32; 2] {
+        if 2 * (self.len + 1) > self.keys.len() {
+            let old: Vec<(u32, [u32; 2])> = self
+                .keys
+                .iter()
+                .zip(&self.values)
+                .filter(|(k, _)| **k != NONE)
+                .map(|(k, v)| (*k, *v))
+                .collect();
+            let size = (2 * self.keys.len()).max(64);
+            self.keys = vec![NONE; size];
+            self.values = vec![[NONE; 2]; size];
+            self.len = 0;
+            for (k, v) in old {
+                *self.entry(k) = v;
+            }
+        }
+        let mask = self.keys.len() - 1;
+        let mut i = self.slot(id);
+        while self.keys[i] != id {
+            if self.keys[i] == NONE {
+                self.keys[i] = id;
+                self.values[i] = [NONE; 2];
+                self.len += 1;
+                break;
+            }
+            i = (i + 1) & mask;
+        }
+        &mut self.values[i]
+    }
+
+    fn get(&self, id: u32) -> Option<&[u32; 2]> {
+        if self.keys.is_empty() {
+            return None;
+        }
+        let mask = self.keys.len() - 1;
+        let mut i = self.slot(id);
+        loop {
+            match self.keys[i] {
+                k if k == id => return Some(&self.values[i]),
+                NONE => return None,
+                _ => i = (i + 1) & mask,
+            }
+        }
+    }
 }
 
 /// Covered fractions within this of 0 or 1 are taken as exactly 0 or 1.
@@ -406,12 +474,7 @@ impl<'a> Query<'a> {
         ws.links.clear();
         ws.projected.clear();
         ws.outlines.clear();
-        // A new generation: the mesh slots of earlier queries no longer match.
-        ws.generation = ws.generation.wrapping_add(1);
-        if ws.generation == 0 {
-            ws.mesh_slot.clear();
-            ws.generation = 1;
-        }
+        ws.mesh_slot.clear();
         ws.touched.clear();
         Query {
             layout,
@@ -478,13 +541,6 @@ impl<'a> Query<'a> {
         }
         self.stats.triangles += 1;
         let (id, neighbours) = mesh.map_or((NONE, [NONE; 3]), |(id, nb)| (id, *nb));
-        if id != NONE {
-            let slots = &mut self.ws.mesh_slot;
-            if slots.len() <= id as usize {
-                slots.resize(id as usize + 1, (0, [NONE; 2]));
-            }
-            slots[id as usize] = (self.ws.generation, [NONE; 2]);
-        }
         for hemi in 0..self.hemispheres() {
             let (a, b, c) = if hemi == 0 {
                 (a, b, c)
@@ -513,7 +569,7 @@ impl<'a> Query<'a> {
                 neighbours,
             });
             if id != NONE {
-                self.ws.mesh_slot[id as usize].1[hemi] = idx;
+                self.ws.mesh_slot.entry(id)[hemi] = idx;
             }
         }
     }
@@ -527,12 +583,12 @@ impl<'a> Query<'a> {
         if nb == NONE || o.single_face.is_some() {
             return false;
         }
-        let (other, reversed) = ((nb >> 1) as usize, nb & 1 == 1);
-        let Some(&(generation, idx)) = self.ws.mesh_slot.get(other) else {
+        let (other, reversed) = (nb >> 1, nb & 1 == 1);
+        let Some(idx) = self.ws.mesh_slot.get(other) else {
             return false;
         };
         let j = idx[o.hemi as usize];
-        if generation != self.ws.generation || j == NONE {
+        if j == NONE {
             return false;
         }
         let u = &self.ws.outlines[j as usize];

@@ -35,7 +35,7 @@ use crate::hash::{hash2, unit_float};
 use crate::igloo::Layout;
 use crate::projection::{clip_above, flip, project, Frame};
 use crate::Error;
-use glam::{Vec2, Vec3};
+use glam::{DVec3, Vec2, Vec3};
 
 /// A straight piece of a strand: a thin cylinder from `p0` to `p1`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -533,11 +533,10 @@ impl<'a> Query<'a> {
             return; // the point sees its back
         }
         let [a, b, c] = [wa, wb, wc].map(|v| self.frame.to_local(v));
-        if self.opts.max_distance.is_finite() {
-            let d = closest_on_triangle(a, b, c).length();
-            if !(d <= self.opts.max_distance) {
-                return;
-            }
+        if self.opts.max_distance.is_finite()
+            && !(triangle_distance(wa, wb, wc) <= self.opts.max_distance)
+        {
+            return;
         }
         self.stats.triangles += 1;
         let (id, neighbours) = mesh.map_or((NONE, [NONE; 3]), |(id, nb)| (id, *nb));
@@ -1131,9 +1130,24 @@ fn clip_to_sphere(a: Vec3, b: Vec3, r: f32) -> Option<(Vec3, Vec3)> {
     Some(if a_nearer { (p0, p1) } else { (p1, p0) })
 }
 
+/// The distance from the origin to triangle `abc`: the closest point's (in double precision),
+/// and never less than the distance to the triangle's bounding box. With a corner far away
+/// (1e9 against a triangle 3 units off) the closest point's region tests cancel even in double
+/// precision and can pick a point much too near; the box bound keeps the result honest, and
+/// keeps the brute force's cull the same as the prepared scene's, whose hierarchy culls by
+/// boxes.
+fn triangle_distance(a: Vec3, b: Vec3, c: Vec3) -> f32 {
+    let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
+    let to_box = (lo.max(Vec3::ZERO) - hi.min(Vec3::ZERO))
+        .as_dvec3()
+        .length();
+    let closest = closest_on_triangle(a.as_dvec3(), b.as_dvec3(), c.as_dvec3()).length();
+    closest.max(to_box) as f32
+}
+
 /// The point of triangle `abc` closest to the origin (Ericson, Real-Time Collision Detection 5.1.5).
-fn closest_on_triangle(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
-    let p = Vec3::ZERO;
+fn closest_on_triangle(a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let p = DVec3::ZERO;
     let (ab, ac, ap) = (b - a, c - a, p - a);
     let (d1, d2) = (ab.dot(ap), ac.dot(ap));
     if d1 <= 0.0 && d2 <= 0.0 {

@@ -487,8 +487,57 @@ fn widths_near_the_float_limit_average_without_overflow() {
     let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
     let (mut a, mut b) = (vec![0.0; 64], vec![0.0; 64]);
     let mut ws = Workspace::default();
-    scene.visibility(&l, p, &Options::default(), &mut ws, &mut a).unwrap();
-    visibility_brute_force(&l, p, &segs, None, &[], &Options::default(), &mut ws, &mut b)
+    scene
+        .visibility(&l, p, &Options::default(), &mut ws, &mut a)
         .unwrap();
+    visibility_brute_force(
+        &l,
+        p,
+        &segs,
+        None,
+        &[],
+        &Options::default(),
+        &mut ws,
+        &mut b,
+    )
+    .unwrap();
+    assert_eq!(a, b);
+}
+
+/// A triangle with a corner 1e9 away whose nearest point is 2.5 from the shading point lies
+/// outside an AO radius of 1.25. The closest-point formula cancelled on it (in single
+/// precision) and put it within reach, so the brute force projected it while the scene's
+/// hierarchy culled its box; both must cull it.
+#[test]
+fn far_cornered_triangle_is_culled_by_distance_in_both_paths() {
+    let tri = Triangle {
+        v: [
+            Vec3::new(40.027344, 40.027344, -1e9),
+            Vec3::new(5.1601563, 3.7717285, 3.7646484),
+            Vec3::new(0.19726563, 2.501709, 0.43823242),
+        ],
+        two_sided: false,
+    };
+    let strands = hair(10);
+    let segs: Vec<(u32, Segment)> = strands.segments().collect();
+    let ids: Vec<u32> = segs.iter().map(|s| s.0).collect();
+    let segs: Vec<Segment> = segs.iter().map(|s| s.1).collect();
+    let scene = Scene::new(strands, vec![tri]).unwrap();
+    let l = Layout::new(LayoutParams::new(200)).unwrap();
+    let opts = Options {
+        max_distance: 1.2508736,
+        ..Default::default()
+    };
+    let p = ShadingPoint::strand(
+        Vec3::new(2.501709, 0.0007324219, 0.44091797),
+        Vec3::new(0.0736765, 0.17191184, 0.9823533).normalize(),
+        None,
+    );
+    let (mut a, mut b) = (vec![0.0; 400], vec![0.0; 400]);
+    let mut ws = Workspace::default();
+    let sa = scene.visibility(&l, p, &opts, &mut ws, &mut a).unwrap();
+    let sb = visibility_brute_force(&l, p, &segs, Some(&ids), &[tri], &opts, &mut ws, &mut b)
+        .unwrap();
+    assert_eq!((sa.triangles, sb.triangles), (0, 0));
     assert_eq!(a, b);
 }

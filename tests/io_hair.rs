@@ -322,6 +322,7 @@ fn hostile_counts_fail_fast_before_allocating() {
         max_points: usize::MAX,
         max_triangles: usize::MAX,
         max_pixels: usize::MAX,
+        allow_dwa: false,
     };
     let err = hair::load(&path, &unlimited).unwrap_err();
     assert_error(err, "huge.hair", "truncated");

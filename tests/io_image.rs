@@ -153,9 +153,22 @@ mod exr_files {
         for facts in &BLENDER {
             let dwab = image::load_exr(
                 &data(&format!("hdri/original_dwab/{}.exr", facts.file)),
-                &LoadLimits::default(),
+                &LoadLimits {
+                    allow_dwa: true,
+                    ..LoadLimits::default()
+                },
             )
             .unwrap();
+            // Refused by default, with the reason.
+            let err = image::load_exr(
+                &data(&format!("hdri/original_dwab/{}.exr", facts.file)),
+                &LoadLimits::default(),
+            )
+            .unwrap_err();
+            assert!(
+                err.message.contains("DWAB") && err.message.contains("allow_dwa"),
+                "{err}"
+            );
             let zip = image::load_exr(
                 &data(&format!("hdri/blender_{}_1k_zip_half.exr", facts.file)),
                 &LoadLimits::default(),

@@ -536,8 +536,8 @@ fn far_cornered_triangle_is_culled_by_distance_in_both_paths() {
     let (mut a, mut b) = (vec![0.0; 400], vec![0.0; 400]);
     let mut ws = Workspace::default();
     let sa = scene.visibility(&l, p, &opts, &mut ws, &mut a).unwrap();
-    let sb = visibility_brute_force(&l, p, &segs, Some(&ids), &[tri], &opts, &mut ws, &mut b)
-        .unwrap();
+    let sb =
+        visibility_brute_force(&l, p, &segs, Some(&ids), &[tri], &opts, &mut ws, &mut b).unwrap();
     assert_eq!((sa.triangles, sb.triangles), (0, 0));
     assert_eq!(a, b);
 }

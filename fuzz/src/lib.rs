@@ -514,6 +514,9 @@ pub fn load_limits() -> igloo::io::LoadLimits {
         max_points: 1 << 18,
         max_triangles: 1 << 18,
         max_pixels: 1 << 20,
+        // The exr crate's DWA decoder aborts on crafted sizes (its allocation cannot fail
+        // softly): refused here as by default. fuzz/README.md, the exr finding.
+        allow_dwa: false,
     }
 }
 

@@ -4,7 +4,8 @@
 //!
 //! - **OpenEXR**: the first layer that has `R`, `G` and `B` channels, in whatever order the file
 //!   stores them and whatever their sample type (f16, f32 or u32, converted to f32), with any
-//!   compression the `exr` crate decodes (it has all of OpenEXR's, DWAA/DWAB included). Other
+//!   compression the `exr` crate decodes (it has all of OpenEXR's), except that DWAA/DWAB are
+//!   refused unless [`LoadLimits::allow_dwa`] is set (the decoder can abort on a crafted file). Other
 //!   channels (alpha, say) are ignored; a file with no such layer is an error that lists the
 //!   channels it has. Every layer's data-window size is checked against
 //!   [`LoadLimits::max_pixels`] from the headers, before any pixel is decoded.
@@ -106,6 +107,18 @@ fn decode_exr(
     let meta = MetaData::read_from_buffered(headers, false).map_err(exr_error)?;
     for h in &meta.headers {
         check_size(h.layer_size.x(), h.layer_size.y(), path, limits)?;
+        use exr::compression::Compression::{DWAA, DWAB};
+        if matches!(h.compression, DWAA(_) | DWAB(_)) && !limits.allow_dwa {
+            return Err(Error::new(
+                path,
+                format!(
+                    "{:?} compression is refused by default: the exr crate's DWA decoder trusts \
+                     sizes in the file, and a crafted one aborts the process; re-save the map \
+                     with ZIP or PIZ, or set LoadLimits::allow_dwa for files you trust",
+                    h.compression
+                ),
+            ));
+        }
     }
     let has_rgb = |h: &exr::meta::header::Header| {
         ["R", "G", "B"]

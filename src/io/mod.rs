@@ -257,6 +257,12 @@ pub struct LoadLimits {
     pub max_triangles: usize,
     /// Pixels in one image.
     pub max_pixels: usize,
+    /// Decode DWAA/DWAB-compressed OpenEXR (off by default). The `exr` crate (1.74.3) sizes a
+    /// DWA section's output from counts in the file without checking them against the block,
+    /// so a crafted 2 kB file makes it request exabytes, and a failed allocation aborts the
+    /// process: no error can be returned. Turn this on only for files you trust (Blender's
+    /// HDRIs ship as DWAB), or re-save them with ZIP or PIZ.
+    pub allow_dwa: bool,
 }
 
 impl Default for LoadLimits {
@@ -266,6 +272,7 @@ impl Default for LoadLimits {
             max_points: 1 << 27,
             max_triangles: 1 << 26,
             max_pixels: 1 << 28,
+            allow_dwa: false,
         }
     }
 }

@@ -152,17 +152,7 @@ fn lsan_sees_a_leaked_library_object() {
 
 #[test]
 fn tsan_sees_a_data_race_in_c() {
-    let exe = build_c_source(
-        "seeded-race",
-        "#include <pthread.h>\n#include <stdio.h>\n\
-         static int counter;\n\
-         static void *bump(void *arg) {\n    (void)arg;\n    counter++;\n    return NULL;\n}\n\
-         int main(void) {\n    pthread_t a, b;\n\
-             pthread_create(&a, NULL, bump, NULL);\n    pthread_create(&b, NULL, bump, NULL);\n\
-             pthread_join(a, NULL);\n    pthread_join(b, NULL);\n\
-             printf(\"%d\\n\", counter);\n    return 0;\n}\n",
-        TSAN,
-    );
+    let exe = build_c_source("seeded-race", SEEDED_RACE_C, TSAN);
     assert_tsan_linked(&exe);
     assert_reports(
         "a data race",

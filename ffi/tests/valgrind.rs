@@ -220,17 +220,7 @@ fn drd_sees_a_data_race() {
     if valgrind().is_none() {
         return;
     }
-    let exe = build_c_source(
-        "seeded-race-drd",
-        "#include <pthread.h>\n#include <stdio.h>\n\
-         static int counter;\n\
-         static void *bump(void *arg) {\n    (void)arg;\n    counter++;\n    return NULL;\n}\n\
-         int main(void) {\n    pthread_t a, b;\n\
-             pthread_create(&a, NULL, bump, NULL);\n    pthread_create(&b, NULL, bump, NULL);\n\
-             pthread_join(a, NULL);\n    pthread_join(b, NULL);\n\
-             printf(\"%d\\n\", counter);\n    return 0;\n}\n",
-        &["-O0", "-g"],
-    );
+    let exe = build_c_source("seeded-race-drd", SEEDED_RACE_C, &["-O0", "-g"]);
     let out = output(
         Command::new("valgrind")
             .args(["--tool=drd", "--error-exitcode=1"])

@@ -44,6 +44,16 @@ pub const REPORTS: &[&str] = &[
     "WARNING: ThreadSanitizer",
     "ThreadSanitizer: reported",
 ];
+/// A C program with a seeded data race (two threads incrementing one counter), which
+/// ThreadSanitizer and DRD must both report.
+pub const SEEDED_RACE_C: &str = "#include <pthread.h>\n#include <stdio.h>\n\
+     static int counter;\n\
+     static void *bump(void *arg) {\n    (void)arg;\n    counter++;\n    return NULL;\n}\n\
+     int main(void) {\n    pthread_t a, b;\n\
+         pthread_create(&a, NULL, bump, NULL);\n    pthread_create(&b, NULL, bump, NULL);\n\
+         pthread_join(a, NULL);\n    pthread_join(b, NULL);\n\
+         printf(\"%d\\n\", counter);\n    return 0;\n}\n";
+
 pub const LSAN_CANNOT_RUN: &str = "LeakSanitizer has encountered a fatal error";
 
 pub fn workspace() -> PathBuf {

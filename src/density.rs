@@ -10,7 +10,7 @@
 //! cone: at distance `t` it is `t a` across, and samples the level whose voxels are that big,
 //! so each step averages the density over the face's cross-section.
 
-use crate::math::{mean_sin, outer, Tensor};
+use crate::math::{outer, Tensor};
 use crate::visibility::Segment;
 use glam::{UVec3, Vec3};
 
@@ -26,11 +26,34 @@ struct Level {
     tensor: Vec<Tensor>,
 }
 
-/// The density pyramid of a set of strands.
+/// The density pyramid of a set of strands. Every level's densities lie in one array and
+/// every level's tensors in another, so that a cone's steps, which change level as they go,
+/// index one array each.
 #[derive(Clone, Debug)]
 pub struct DensityGrid {
     origin: Vec3,
-    levels: Vec<Level>,
+    levels: Vec<LevelIndex>,
+    sigma: Vec<f32>,
+    tensor: Vec<Tensor>,
+}
+
+/// Where one level lies in [`DensityGrid`]'s arrays.
+#[derive(Clone, Copy, Debug)]
+struct LevelIndex {
+    dims: UVec3,
+    voxel: f32,
+    /// Level-0 voxel coordinates to this level's.
+    scale: f32,
+    sigma: u32,
+    /// Strides of y and z in the densities.
+    sy: u32,
+    sz: u32,
+    /// The tensors read at this level: level 0 borrows level 1's, at coordinates halved
+    /// (`shift` 1).
+    tensor: u32,
+    ty: u32,
+    tz: u32,
+    shift: u32,
 }
 
 /// Most voxels along the longest side of level 0.
@@ -111,7 +134,38 @@ impl DensityGrid {
             let prev = levels.last().unwrap();
             levels.push(downsample(prev));
         }
-        DensityGrid { origin, levels }
+        // Into one array each, freeing every level as it is copied.
+        let voxels: usize = levels.iter().map(|l| l.sigma.len()).sum();
+        let tensors: usize = levels.iter().map(|l| l.tensor.len()).sum();
+        let (mut sigma, mut tensor) = (Vec::with_capacity(voxels), Vec::with_capacity(tensors));
+        let mut index = Vec::with_capacity(levels.len());
+        for (i, l) in levels.iter_mut().enumerate() {
+            index.push(LevelIndex {
+                dims: l.dims,
+                voxel: l.voxel,
+                scale: 1.0 / (1u32 << i) as f32,
+                sigma: sigma.len() as u32,
+                sy: l.dims.x,
+                sz: l.dims.x * l.dims.y,
+                tensor: tensor.len() as u32,
+                ty: l.dims.x,
+                tz: l.dims.x * l.dims.y,
+                shift: 0,
+            });
+            sigma.append(&mut l.sigma);
+            tensor.append(&mut l.tensor);
+            l.sigma.shrink_to_fit();
+            l.tensor.shrink_to_fit();
+        }
+        let one = index[1];
+        (index[0].tensor, index[0].ty, index[0].tz, index[0].shift) =
+            (one.tensor, one.ty, one.tz, 1);
+        DensityGrid {
+            origin,
+            levels: index,
+            sigma,
+            tensor,
+        }
     }
 
     /// Size of a level-0 voxel.
@@ -121,70 +175,152 @@ impl DensityGrid {
 
     /// Bytes held.
     pub fn memory(&self) -> usize {
-        self.levels
-            .iter()
-            .map(|l| l.sigma.len() * 4 + l.tensor.len() * 24)
-            .sum()
+        self.sigma.len() * 4 + self.tensor.len() * 24
     }
 
-    /// Optical depth `∫ σ(x + t v, v) dt` for `t` in `[t0, t1]` along unit direction `v` from
-    /// `x`, traced as a cone of angular diameter `cone`: each step is `step` times the cone's
-    /// width (at least half a level-0 voxel) and samples the level that wide.
-    pub fn optical_depth(&self, x: Vec3, v: Vec3, t0: f32, t1: f32, cone: f32, step: f32) -> f32 {
+    /// The steps of a cone of angular diameter `cone` from `x`, from distance `t0` (or where
+    /// the grid's box begins, if farther) out to `t_max`: each step is
+    /// `step` times the cone's width there (at least half a level-0 voxel) and samples the
+    /// level whose voxels are about that wide, so that a voxel already averages the density
+    /// over the cone's cross-section. The steps depend on the distance alone, not on the
+    /// direction, so one schedule serves every face of a shading point.
+    pub fn cone_schedule(
+        &self,
+        x: Vec3,
+        t0: f32,
+        t_max: f32,
+        cone: f32,
+        step: f32,
+        out: &mut ConeSchedule,
+    ) {
+        out.steps.clear();
+        out.runs.clear();
+        if !(t0 >= 0.0 && cone > 0.0 && step > 0.0) {
+            return;
+        }
         let v0 = self.levels[0].voxel;
+        let half = 0.5 * v0;
         let top = self.levels.len() - 1;
-        let mut tau = 0.0;
-        let mut t = t0;
-        // Leave the grid's box: clip [t0, t1] to it first.
-        let (lo, hi) = (
-            self.origin,
-            self.origin + self.levels[0].dims.as_vec3() * v0,
-        );
-        let inv = v.recip();
-        let (a, b) = ((lo - x) * inv, (hi - x) * inv);
-        let (enter, exit) = (a.min(b).max_element(), a.max(b).min_element());
-        t = t.max(enter);
-        let t1 = t1.min(exit);
-        while t < t1 {
-            let width = (t * cone).max(0.5 * v0);
-            let dt = (width * step).min(t1 - t);
-            let mid = t + 0.5 * dt;
-            // floor(log2(width / v0)) from the float's exponent.
+        // No direction meets the box nearer than its distance from `x`. From there on steps are
+        // at least half a voxel times `step` long, and a ray crosses the box within its
+        // diagonal: that bounds their count.
+        let (lo, hi) = self.bounds();
+        let mut t = t0.max((lo - x).max(x - hi).max(Vec3::ZERO).length());
+        let max_steps = ((self.levels[0].dims.as_vec3().length() + 2.0) / (0.5 * step)).ceil();
+        let max_steps = max_steps.min((1 << 16) as f32) as usize;
+        while t < t_max && out.steps.len() < max_steps {
+            let tw = t * cone;
+            let width = if tw > half { tw } else { half };
+            // floor(log2(width / v0)) from the float's exponent, 0 below 2.
             let ratio = width / v0;
             let level = if ratio < 2.0 {
                 0
             } else {
                 (((ratio.to_bits() >> 23) as usize).saturating_sub(127)).min(top)
             };
-            tau += self.sample(level, x + v * mid, v) * dt;
+            if out.runs.last().map_or(true, |r| r.level != level) {
+                out.runs.push(Run {
+                    level,
+                    end: out.steps.len(),
+                });
+            }
+            let dt = width * step;
+            out.steps.push((t, dt));
+            out.runs.last_mut().expect("pushed above").end = out.steps.len();
             t += dt;
+        }
+    }
+
+    /// The farthest a ray from `x` can travel inside the grid's box.
+    pub fn max_extent_from(&self, x: Vec3) -> f32 {
+        let (lo, hi) = self.bounds();
+        (x - lo).abs().max((hi - x).abs()).length()
+    }
+
+    fn bounds(&self) -> (Vec3, Vec3) {
+        let base = &self.levels[0];
+        (self.origin, self.origin + base.dims.as_vec3() * base.voxel)
+    }
+
+    /// Optical depth `∫ σ(x + t v, v) dt` along unit direction `v` from `x`, from the start of
+    /// `schedule` to `t1`, through the schedule's steps (the cone it was made for), each
+    /// sampling the voxel at its middle. A schedule that ends before `t1` ends the integral.
+    pub fn optical_depth(&self, x: Vec3, v: Vec3, t1: f32, schedule: &ConeSchedule) -> f32 {
+        // Clip to the grid's box first. Inside it every level's voxel coordinates are in range
+        // (each level covers at least level 0's box), up to rounding, which the clamp absorbs.
+        let (lo, hi) = self.bounds();
+        let inv = v.recip();
+        let (a, b) = ((lo - x) * inv, (hi - x) * inv);
+        let enter = a.min(b).max_element();
+        let t1 = t1.min(a.max(b).min_element());
+        // Level-0 voxel coordinates along the ray, and the direction's weights for the tensor's
+        // quadratic form `vᵀ T v` (xx, yy, zz, 2xy, 2xz, 2yz).
+        let v0 = self.levels[0].voxel;
+        let (g0, gv) = ((x - self.origin) / v0, v / v0);
+        let w = [
+            v.x * v.x,
+            v.y * v.y,
+            v.z * v.z,
+            2.0 * v.x * v.y,
+            2.0 * v.x * v.z,
+            2.0 * v.y * v.z,
+        ];
+        let mut tau = 0.0;
+        // A ray from outside the box starts where it enters (rare: shading points lie among
+        // the strands): the steps before are skipped, and the one it enters in is cut.
+        let mut first = 0;
+        let mut cut = None;
+        if schedule.steps.first().is_some_and(|&(t, _)| enter > t) {
+            first = schedule.steps.partition_point(|&(t, dt)| t + dt <= enter);
+            cut = Some(enter);
+        }
+        for run in &schedule.runs {
+            if run.end <= first {
+                continue;
+            }
+            let l = self.levels[run.level];
+            let (o, d) = (g0 * l.scale, gv * l.scale);
+            let max = l.dims - UVec3::ONE;
+            let sigma = &self.sigma[l.sigma as usize..];
+            let tensor = &self.tensor[l.tensor as usize..];
+            for &(t, full) in &schedule.steps[first..run.end] {
+                let (t, full) = match cut.take() {
+                    Some(e) => (e, t + full - e),
+                    None => (t, full),
+                };
+                if !(t < t1) {
+                    return tau;
+                }
+                let dt = if full < t1 - t { full } else { t1 - t };
+                let c = (o + d * (t + 0.5 * dt)).as_uvec3().min(max);
+                let s = sigma[(c.x + c.y * l.sy + c.z * l.sz) as usize];
+                if s != 0.0 {
+                    let c = c >> l.shift;
+                    let [xx, yy, zz, xy, xz, yz] = tensor[(c.x + c.y * l.ty + c.z * l.tz) as usize];
+                    let q = xx * w[0] + yy * w[1] + zz * w[2] + xy * w[3] + xz * w[4] + yz * w[5];
+                    let m = 1.0 - q;
+                    tau += s * (if m > 0.0 { m } else { 0.0 }).sqrt() * dt;
+                }
+            }
+            first = run.end;
         }
         tau
     }
+}
 
-    /// `σ(p, v)` at a level: the voxel containing `p` (the cone's step already averages over
-    /// its width by the level it picks).
-    fn sample(&self, level: usize, p: Vec3, v: Vec3) -> f32 {
-        let l = &self.levels[level];
-        let g = (p - self.origin) / l.voxel;
-        if g.cmplt(Vec3::ZERO).any() || g.cmpge(l.dims.as_vec3()).any() {
-            return 0.0;
-        }
-        // Non-negative, so truncation is the floor.
-        let c = g.as_uvec3();
-        let s = l.sigma[((c.z * l.dims.y + c.y) * l.dims.x + c.x) as usize];
-        if s == 0.0 {
-            return 0.0;
-        }
-        let t = if level == 0 {
-            let up = &self.levels[1];
-            let c = c / 2;
-            &up.tensor[((c.z * up.dims.y + c.y) * up.dims.x + c.x) as usize]
-        } else {
-            &l.tensor[((c.z * l.dims.y + c.y) * l.dims.x + c.x) as usize]
-        };
-        s * mean_sin(t, v)
-    }
+/// The steps of one cone ([`DensityGrid::cone_schedule`]), shared by every face of a shading
+/// point: `(start, length)` per step, grouped in runs that sample one level.
+#[derive(Clone, Debug, Default)]
+pub struct ConeSchedule {
+    steps: Vec<(f32, f32)>,
+    runs: Vec<Run>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    level: usize,
+    /// One past this run's last step.
+    end: usize,
 }
 
 /// Halve a level's resolution by averaging 2x2x2 blocks (σ by volume, the tensor by mass).
@@ -224,5 +360,94 @@ fn downsample(l: &Level) -> Level {
         voxel: l.voxel * 2.0,
         sigma,
         tensor,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Voxels along the test slab's side.
+    const N: usize = 32;
+
+    /// A unit cube filled evenly with segments along x, one row through the middle of each
+    /// (y, z) column of an `N`-voxel grid (two rows along its edges fix the grid's bounds at
+    /// the cube), so the density seen across them is `N^2 w alpha` per unit volume.
+    fn slab() -> (Vec<Segment>, f32) {
+        let (w, alpha) = (1e-3, 0.5);
+        let row = |y: f32, z: f32| {
+            (0..8).map(move |i| Segment {
+                p0: Vec3::new(i as f32 / 8.0, y, z),
+                p1: Vec3::new((i + 1) as f32 / 8.0, y, z),
+                width: w,
+                opacity: alpha,
+            })
+        };
+        let mut segs: Vec<Segment> = row(0.0, 0.0).chain(row(1.0, 1.0)).collect();
+        for j in 0..N {
+            for k in 0..N {
+                let c = |j: usize| (j as f32 + 0.5) / N as f32;
+                segs.extend(row(c(j), c(k)));
+            }
+        }
+        (segs, (N * N) as f32 * w * alpha)
+    }
+
+    fn depth(grid: &DensityGrid, x: Vec3, v: Vec3, t0: f32, t1: f32, cone: f32) -> f32 {
+        let mut s = ConeSchedule::default();
+        grid.cone_schedule(x, t0, grid.max_extent_from(x), cone, 1.5, &mut s);
+        grid.optical_depth(x, v, t1, &s)
+    }
+
+    /// Across the segments the optical depth is the density times the length inside the
+    /// slab, at every cone width (coarser levels as it widens) and from inside or outside the
+    /// grid; along them it is zero.
+    #[test]
+    fn optical_depth_of_an_even_slab() {
+        let (segs, sigma) = slab();
+        let grid = DensityGrid::new(&segs, N as u32);
+        let x = Vec3::new(0.5, 0.3, 0.5);
+        for cone in [0.02, 0.1, 0.3] {
+            // From inside, across (y): from t = 0.05 to the slab's side at y = 1.
+            let got = depth(&grid, x, Vec3::Y, 0.05, f32::INFINITY, cone);
+            let want = sigma * (0.7 - 0.05);
+            assert!(
+                (got / want - 1.0).abs() < 0.08,
+                "cone {cone}: {got} vs {want}"
+            );
+            // Cut short at t1.
+            let got = depth(&grid, x, Vec3::Y, 0.05, 0.4, cone);
+            let want = sigma * (0.4 - 0.05);
+            assert!(
+                (got / want - 1.0).abs() < 0.08,
+                "cone {cone} to 0.4: {got} vs {want}"
+            );
+            // Along the segments nothing is seen.
+            let along = depth(&grid, x, Vec3::X, 0.05, f32::INFINITY, cone);
+            assert!(along < 1e-3 * want, "cone {cone}: along {along}");
+        }
+        // From outside the grid the ray starts where it enters, and crosses the whole slab.
+        let got = depth(
+            &grid,
+            Vec3::new(0.5, -2.0, 0.5),
+            Vec3::Y,
+            0.05,
+            f32::INFINITY,
+            0.01,
+        );
+        assert!(
+            (got / sigma - 1.0).abs() < 0.08,
+            "from outside: {got} vs {sigma}"
+        );
+        // A ray that misses the grid sees nothing.
+        let miss = depth(
+            &grid,
+            Vec3::new(5.0, 5.0, 5.0),
+            Vec3::X,
+            0.0,
+            f32::INFINITY,
+            0.1,
+        );
+        assert_eq!(miss, 0.0);
     }
 }

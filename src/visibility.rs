@@ -322,6 +322,8 @@ pub struct Workspace {
     /// Per hemisphere and ring: whether the triangles cover some face there in part.
     partial_rings: Vec<bool>,
     pub(crate) stack: Vec<u32>,
+    /// The density far field's cone steps for the current point.
+    cone: crate::density::ConeSchedule,
 }
 
 /// A projected triangle's clipped outline, orientation and neighbours.
@@ -1008,6 +1010,9 @@ impl<'a> Query<'a> {
     /// optical depth added.
     pub(crate) fn density(&mut self, grid: &crate::density::DensityGrid, from: f32) {
         let x = self.point.position;
+        let reach = self.opts.max_distance.min(grid.max_extent_from(x));
+        let mut schedule = std::mem::take(&mut self.ws.cone);
+        grid.cone_schedule(x, from, reach, self.face_angle, CONE_STEP, &mut schedule);
         for hemi in 0..self.hemispheres() {
             for (i, face) in self.layout.faces().iter().enumerate() {
                 let f = hemi * self.faces + i;
@@ -1020,10 +1025,11 @@ impl<'a> Query<'a> {
                     to = to.min(self.occluder_distance(f, m));
                 }
                 let v = self.frame.to_world(face.direction, hemi);
-                self.ws.tau[f] += grid.optical_depth(x, v, from, to, self.face_angle, CONE_STEP);
+                self.ws.tau[f] += grid.optical_depth(x, v, to, &schedule);
                 self.stats.cones += 1;
             }
         }
+        self.ws.cone = schedule;
     }
 
     /// Distance along the unit direction of tangent-plane point `m` to the nearest triangle

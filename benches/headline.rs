@@ -157,7 +157,7 @@ fn equal_error_rows(tools: &Tools, s: &Settings) -> (Vec<Row>, Option<EqualError
 
 fn equal_error_row(figure: String, e: &EqualError) -> Row {
     let igloo = format!(
-        "error {:.4} in {} per point (F = 256, density grid beyond 0.1)",
+        "error {:.4} in {} per point (F = 256, density grid beyond 0.1, <= 64 near segments)",
         e.igloo_error,
         micros(e.igloo_us)
     );
@@ -350,7 +350,7 @@ fn scaling_rows(s: &Settings) -> Vec<Row> {
                 ao.join(", ")
             ),
             igloo: format!(
-                "{igloo} (F = 256, density grid beyond 0.1; prepare {} s)",
+                "{igloo} (F = 256, density grid beyond 0.1, <= 64 near segments; prepare {} s)",
                 prepare.join(" / ")
             ),
             embree: format!("{embree} ({EMBREE_RAYS} rays; build {} s)", build.join(" / ")),

@@ -343,6 +343,15 @@ typedef struct IglooVisibilityOptions {
    * 0 = off (the default); otherwise finite and > 0, and the scene must have a grid.
    */
   float density_beyond;
+  /**
+   * With `density_beyond` (`igloo_scene_visibility`; ignored by `igloo_visibility`): project
+   * at most this many segments one by one. Where more lie within `density_beyond` (dense
+   * hair), the density far field starts nearer, at the distance of the nearest segment left
+   * out, so that the cost per point stays about the same as hair grows denser. The point's
+   * own strand, and for a surface point segments wholly below its horizon, do not count.
+   * 0 = off (the default); otherwise `density_beyond` must be on.
+   */
+  uint32_t near_segments;
 } IglooVisibilityOptions;
 
 /**
@@ -781,7 +790,8 @@ enum IglooStatus igloo_lighting_add_distant(struct IglooLighting *lighting,
  * Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
  * (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
  * `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
- * `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off). NULL is a no-op. Thread-safe.
+ * `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off).
+ * NULL is a no-op. Thread-safe.
  *
  * # Safety
  * `out` must be NULL or point to writable storage for one `IglooVisibilityOptions`.

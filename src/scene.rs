@@ -172,6 +172,7 @@ impl Scene {
             }
         };
         let mut stack = std::mem::take(&mut ws.stack);
+        let mut near = std::mem::take(&mut ws.near);
         let mut q = Query::new(layout, point, opts, ws);
         let p = point.position;
         let surface = point.kind == PointKind::Surface;
@@ -204,8 +205,20 @@ impl Scene {
             .far_field
             .filter(|_| density.is_none())
             .map(|k| k * (std::f32::consts::TAU / layout.face_count() as f32).sqrt());
+        // With a cap of `k` near segments, the walk is a search for the `k + 1` nearest (in a
+        // max-heap of squared distances, as bits: non-negative floats order as their bits),
+        // which narrows as it fills: the far field starts at the farthest of them, and the `k`
+        // nearer ones are projected.
+        let cap = opts.near_segments.filter(|_| density.is_some());
+        let own = match point.kind {
+            PointKind::Strand { strand } => strand,
+            PointKind::Surface => None,
+        };
+        near.clear();
+        let mut seq = 0u32;
+        let mut reach2 = reach * reach;
         accel::walk(&self.segment_nodes, &mut stack, |ni, n| {
-            if culled(n, reach) {
+            if culled(n, reach) || n.distance_sq(p) > reach2 {
                 return false;
             }
             if let Some(limit) = far {
@@ -216,23 +229,74 @@ impl Scene {
                     return false;
                 }
             }
-            if n.is_leaf() {
-                for i in n.first as usize..(n.first + n.count) as usize {
+            if !n.is_leaf() {
+                return true;
+            }
+            for i in n.first as usize..(n.first + n.count) as usize {
+                let Some(k) = cap else {
                     q.segment(
                         &self.segments[i],
                         self.segment_strand[i],
                         self.segment_id[i],
                         self.segment_ends[i],
                     );
+                    continue;
+                };
+                // Segments that cannot show count for nothing: the point's own strand, and for
+                // a surface point those wholly below its horizon.
+                let seg = &self.segments[i];
+                let below = |v: Vec3| (v - p).dot(point.axis) <= 0.0;
+                if own == Some(self.segment_strand[i])
+                    || (surface && below(seg.p0) && below(seg.p1))
+                {
+                    continue;
+                }
+                let d2 = distance_sq_to_segment(p, seg.p0, seg.p1);
+                if !(d2 < reach2) {
+                    continue;
+                }
+                near.push((d2.to_bits(), seq, i as u32));
+                seq += 1;
+                if near.len() > k as usize + 1 {
+                    near.pop();
+                }
+                if near.len() == k as usize + 1 {
+                    reach2 = f32::from_bits(near.peek().expect("full").0);
                 }
             }
             true
         });
-        if let Some((grid, from)) = density {
+        let mut from = density.map(|d| d.1);
+        if let Some(k) = cap {
+            let mut kept = std::mem::take(&mut near).into_vec();
+            if kept.len() > k as usize {
+                // The (k + 1)-th nearest is the heap's top: the far field starts there, and
+                // the segments nearer than it (all of them if it ties with others) are kept.
+                let r2 = kept.iter().map(|n| n.0).max().expect("non-empty");
+                kept.retain(|n| n.0 < r2);
+                let r = f32::from_bits(r2).sqrt();
+                q.set_clip_radius(r);
+                from = Some(r);
+            }
+            // In the walk's order, as without the cap.
+            kept.sort_unstable_by_key(|n| n.1);
+            for &(_, _, i) in &kept {
+                let i = i as usize;
+                q.segment(
+                    &self.segments[i],
+                    self.segment_strand[i],
+                    self.segment_id[i],
+                    self.segment_ends[i],
+                );
+            }
+            kept.clear();
+            near = std::collections::BinaryHeap::from(kept);
+        }
+        if let (Some((grid, _)), Some(from)) = (density, from) {
             q.density(grid, from);
         }
         let stats = q.finish(&mut out[..need]);
-        ws.stack = stack;
+        (ws.stack, ws.near) = (stack, near);
         Ok(stats)
     }
 
@@ -345,6 +409,18 @@ pub fn ambient_occlusion(layout: &Layout, point: ShadingPoint, visibility: &[f32
                 / (std::f32::consts::PI * std::f32::consts::PI)
         }
     }
+}
+
+/// Squared distance from `p` to the segment `a`-`b`.
+fn distance_sq_to_segment(p: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let (ab, ap) = (b - a, p - a);
+    let l2 = ab.length_squared();
+    let t = if l2 > 0.0 {
+        (ap.dot(ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (ap - ab * t).length_squared()
 }
 
 /// Reorder `v` in place so that `v[i]` becomes the old `v[order[i]]` (`order` a permutation),

@@ -205,6 +205,13 @@ pub struct Options {
     /// traced as a cone through the grid from this distance on, and multiplied by `exp(-τ)`.
     /// `None` (the default) projects every segment. Replaces `far_field` when both are set.
     pub density_beyond: Option<f32>,
+    /// With `density_beyond`, in a prepared scene: project at most this many segments one by
+    /// one. Where more lie within `density_beyond` (dense hair), the density far field starts
+    /// nearer, at the distance of the nearest segment left out, so that the cost per point
+    /// stays about the same as the hair grows denser while the far field, denser too, grows
+    /// more accurate. The shading point's own strand does not count. `None` (the default)
+    /// keeps `density_beyond` everywhere; otherwise at least 1.
+    pub near_segments: Option<u32>,
     /// Seed of the frame rotation and the hashed selections.
     pub seed: u32,
     /// Turn each point's frame about its axis by a hashed angle (the paper's anti-aliasing).
@@ -223,6 +230,7 @@ impl Default for Options {
             max_distance: f32::INFINITY,
             far_field: None,
             density_beyond: None,
+            near_segments: None,
             seed: 0,
             rotate_frame: true,
             occluders_hide_strands: true,
@@ -256,6 +264,11 @@ impl Options {
             if !(r > 0.0 && r.is_finite()) {
                 return Err(Error::invalid("density_beyond must be finite and > 0"));
             }
+        }
+        match (self.near_segments, self.density_beyond) {
+            (Some(0), _) => return Err(Error::invalid("near_segments must be >= 1")),
+            (Some(_), None) => return Err(Error::invalid("near_segments needs density_beyond")),
+            _ => {}
         }
         if let Model::Paper { strength } = self.model {
             if !(strength >= 0.0 && strength.is_finite()) {
@@ -322,6 +335,9 @@ pub struct Workspace {
     /// Per hemisphere and ring: whether the triangles cover some face there in part.
     partial_rings: Vec<bool>,
     pub(crate) stack: Vec<u32>,
+    /// [`Options::near_segments`]: the nearest segments so far, as (squared distance's bits,
+    /// order found, segment), farthest on top.
+    pub(crate) near: std::collections::BinaryHeap<(u32, u32, u32)>,
     /// The density far field's cone steps for the current point.
     cone: crate::density::ConeSchedule,
 }
@@ -513,6 +529,11 @@ impl<'a> Query<'a> {
     }
 
     /// The strand the point lies on.
+    /// Clip segments to this distance from now on (where the far field takes over).
+    pub(crate) fn set_clip_radius(&mut self, r: f32) {
+        self.clip_radius = r;
+    }
+
     pub(crate) fn own_strand(&self) -> Option<u32> {
         match self.point.kind {
             PointKind::Strand { strand } => strand,

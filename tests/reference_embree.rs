@@ -52,6 +52,8 @@ const POINTS: usize = 96;
 const DENSITY_RESOLUTION: u32 = 128;
 /// The render host's density far field: beyond this distance.
 const DENSITY_BEYOND: f32 = 0.1;
+/// The render host's `--near`.
+const NEAR_SEGMENTS: u32 = 64;
 /// Point `i` of class `c` uses the sample sequence of index `REFERENCE_SEED + c * 2^20 + i`.
 const REFERENCE_SEED: u32 = 0x4000_0000;
 /// The wrong calibrations: igloo's strand widths times these.
@@ -256,12 +258,15 @@ const ROWS: [Row; 3] = [
         bound: [0.0061, 0.0020, 0.0033],
     },
     Row {
-        name: "F=256 host default (density grid beyond 0.1)",
+        name: "F=256 host default (density grid beyond 0.1, <= 64 near segments)",
         faces: 256,
         density: true,
         target: [0.01, 0.02],
-        // Measured 0.00396, 0.00493, 0.00523 (bias +0.0038, +0.0042, +0.0050).
-        bound: [0.0055, 0.0067, 0.0071],
+        // Measured 0.00519, 0.00492, 0.00516 (bias +0.0051, +0.0042, +0.0050). The ground was
+        // 0.00396 before the cones of a point outside the density grid's box shared one
+        // schedule of steps: the far field's sampling phase moves it by about 0.001 (with the
+        // sample jittered within each step, 0.00533), about the F=256 exact row's own bias.
+        bound: [0.0062, 0.0067, 0.0071],
     },
 ];
 
@@ -269,6 +274,7 @@ impl Row {
     fn options(&self) -> Options {
         Options {
             density_beyond: self.density.then_some(DENSITY_BEYOND),
+            near_segments: self.density.then_some(NEAR_SEGMENTS),
             ..Default::default()
         }
     }

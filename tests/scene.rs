@@ -4,7 +4,7 @@
 use glam::Vec3;
 use igloo::{
     ambient_occlusion, visibility_brute_force, HairBallParams, Layout, LayoutParams, Options,
-    Scene, Segment, ShadingPoint, Strands, Triangle, Workspace,
+    PointKind, Scene, Segment, ShadingPoint, Strands, Triangle, Workspace,
 };
 use proptest::prelude::*;
 
@@ -460,6 +460,115 @@ fn density_far_field_is_close_to_full() {
             &mut Workspace::default(),
             &mut vec![0.0; 256]
         )
+        .is_err());
+}
+
+/// `near_segments`: a cap above every point's count changes nothing, bit for bit; a small cap
+/// projects at most that many segments, moves the far field nearer, and stays close to the
+/// full computation; without `density_beyond` it is an error.
+#[test]
+fn near_segment_cap_moves_the_far_field_nearer() {
+    let strands = hair(3000);
+    let scene = Scene::new(strands.clone(), ground())
+        .unwrap()
+        .with_density(96);
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let (surf, strand) = points(&strands, 60);
+    let density = Options {
+        density_beyond: Some(0.3),
+        ..Options::default()
+    };
+    let mut ws = Workspace::default();
+    let mut a = vec![0.0; 512];
+    let mut b = vec![0.0; 512];
+    for (name, pts) in [("surface", &surf), ("strand", &strand)] {
+        let want = ao_all(&scene, &l, pts, &Options::default());
+        let mut most = 0;
+        for p in pts.iter() {
+            let s = scene.visibility(&l, *p, &density, &mut ws, &mut a).unwrap();
+            most = most.max(s.segments);
+            let o = Options {
+                near_segments: Some(s.segments + 1000),
+                ..density
+            };
+            scene.visibility(&l, *p, &o, &mut ws, &mut b).unwrap();
+            assert_eq!(a, b, "{name}: a cap above the count changed the result");
+        }
+        let cap = (most / 4).max(1);
+        let o = Options {
+            near_segments: Some(cap),
+            ..density
+        };
+        for p in pts.iter() {
+            let s = scene.visibility(&l, *p, &o, &mut ws, &mut b).unwrap();
+            assert!(
+                s.segments <= cap,
+                "{name}: {} segments > cap {cap}",
+                s.segments
+            );
+        }
+        // The same as the far field starting at the nearest segment left out (counting, as the
+        // cap does, neither the own strand nor, at a surface, segments below the horizon).
+        let segs: Vec<(u32, Segment)> = strands.segments().collect();
+        for p in pts.iter().take(20) {
+            let own = match p.kind {
+                PointKind::Strand { strand } => strand,
+                PointKind::Surface => None,
+            };
+            let mut d: Vec<f32> = segs
+                .iter()
+                .filter(|(s, _)| Some(*s) != own)
+                .filter(|(_, g)| {
+                    let below = |v: Vec3| (v - p.position).dot(p.axis) <= 0.0;
+                    own.is_some() || !(below(g.p0) && below(g.p1))
+                })
+                .map(|(_, g)| {
+                    let (ab, ap) = (g.p1 - g.p0, p.position - g.p0);
+                    let t = (ap.dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+                    (ap - ab * t).length_squared()
+                })
+                .filter(|&d| d < 0.3 * 0.3)
+                .collect();
+            if d.len() <= cap as usize {
+                continue;
+            }
+            d.sort_by(f32::total_cmp);
+            // Just inside the radius: the segment left out touches it, and would show its cap.
+            let at = Options {
+                density_beyond: Some(d[cap as usize].sqrt() * (1.0 - 1e-6)),
+                ..density
+            };
+            // Per face they may differ where a cone's sample lands on a voxel boundary (the
+            // cones start a hair apart); the ambient occlusion may not.
+            scene.visibility(&l, *p, &o, &mut ws, &mut a).unwrap();
+            scene.visibility(&l, *p, &at, &mut ws, &mut b).unwrap();
+            let (ao_a, ao_b) = (ambient_occlusion(&l, *p, &a), ambient_occlusion(&l, *p, &b));
+            assert!(
+                (ao_a - ao_b).abs() < 1e-4,
+                "{name}: capped vs far field at the cap's radius: AO {ao_a} vs {ao_b}"
+            );
+        }
+        let err = mean_abs(&ao_all(&scene, &l, pts, &o), &want);
+        let base = mean_abs(&ao_all(&scene, &l, pts, &density), &want);
+        eprintln!("{name}: cap {cap} of up to {most}: mean |ΔAO| {err:.5} (uncapped {base:.5})");
+        assert!(
+            err < base + 0.001,
+            "{name}: cap {cap}: mean |ΔAO| {err} (uncapped {base})"
+        );
+    }
+    let bad = Options {
+        near_segments: Some(10),
+        ..Options::default()
+    };
+    assert!(scene
+        .visibility(&l, surf[0], &bad, &mut ws, &mut a)
+        .is_err());
+    let zero = Options {
+        near_segments: Some(0),
+        ..density
+    };
+    assert!(scene
+        .visibility(&l, surf[0], &zero, &mut ws, &mut a)
         .is_err());
 }
 

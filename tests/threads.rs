@@ -195,6 +195,11 @@ fn density_far_field_does_not_depend_on_threads() {
         ..Options::default()
     };
     check("density beyond 0.1", opts, 120, 60);
+    let capped = Options {
+        near_segments: Some(16),
+        ..opts
+    };
+    check("density beyond 0.1, 16 near segments", capped, 120, 60);
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! Figure 3, measured in this process: cost per shading point as the hair grows, igloo at the
-//! render host's default (F = 256, density grid of 128 voxels, far field beyond 0.1) and Embree
+//! render host's default (F = 256, density grid of 128 voxels, far field beyond 0.1 or beyond
+//! the 64 nearest segments) and Embree
 //! at a fixed ray count; and both with 1 and 2 worker threads.
 
 use glam::Vec3;
@@ -15,6 +16,8 @@ use std::time::Instant;
 pub const DENSITY_RESOLUTION: u32 = 128;
 pub const FACES: u32 = 256;
 pub const DENSITY_BEYOND: f32 = 0.1;
+/// The render host's `--near`: at most this many segments projected one by one per point.
+pub const NEAR_SEGMENTS: u32 = 64;
 
 /// The built-in scene with `strands` strands of 32 segments (the sphere and ground as always).
 pub fn builtin(strands: u32) -> BuiltinScene {
@@ -149,6 +152,7 @@ pub fn igloo_ao(scene: &Scene, points: &[ShadingPoint]) -> Timing {
     let layout = Layout::new(LayoutParams::new(FACES)).expect("F = 256 is valid");
     let opts = Options {
         density_beyond: Some(DENSITY_BEYOND),
+        near_segments: Some(NEAR_SEGMENTS),
         ..Default::default()
     };
     timed(

@@ -23,7 +23,8 @@
 //!    `--full-points` of the points (every k-th, which keeps the classes' shares); the table
 //!    says on how many. The paper model's strength is fitted to the reference (on at most 48
 //!    of those points), the most favourable choice for it.
-//! 4. **Equal error.** For the render host's default setting (F = 256, density grid beyond 0.1),
+//! 4. **Equal error.** For the render host's default setting (F = 256, density grid beyond 0.1,
+//!    at most 64 near segments),
 //!    Embree's own error and time at 16, 32, ..., 4096 rays per point, measured on the same
 //!    points against the reference, which uses independent samples (another sample-sequence
 //!    index), so that an estimate is never scored against its own rays; then the ray count at
@@ -95,6 +96,8 @@ const IMAGE_SEED: u32 = 0x6000_0000;
 /// Density grid resolution and distance of the render host's default far field.
 const DENSITY_RESOLUTION: u32 = 128;
 const DENSITY_BEYOND: f32 = 0.1;
+/// The render host's `--near`: at most this many segments projected one by one per point.
+const NEAR_SEGMENTS: u32 = 64;
 /// Far-field clusters: aggregated when smaller than this many face sizes (in angle).
 const FAR_FIELD: f32 = 1.0;
 /// §3: the fraction of strands kept, and the distance selection's radius.
@@ -145,7 +148,10 @@ impl Variant {
                 strength.unwrap_or(f32::NAN)
             ),
             Variant::FarField => format!("far-field clusters K={FAR_FIELD}"),
-            Variant::Density => format!("density grid beyond {:.3}", DENSITY_BEYOND * unit),
+            Variant::Density => format!(
+                "density grid beyond {:.3}, <= {NEAR_SEGMENTS} near segments",
+                DENSITY_BEYOND * unit
+            ),
             Variant::Subsample => format!("§3 subsample {:.0}% strands", 100.0 * STRAND_FRACTION),
             Variant::Distance => {
                 format!("§3 distance selection r={:.3}", DISTANCE_SELECTION * unit)
@@ -171,6 +177,7 @@ impl Variant {
             },
             Variant::Density => Options {
                 density_beyond: Some(DENSITY_BEYOND * unit),
+                near_segments: Some(NEAR_SEGMENTS),
                 ..base
             },
             Variant::Subsample => Options {

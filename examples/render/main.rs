@@ -49,6 +49,8 @@ usage: render [options]
   --density R        far field from a density grid beyond distance R (in units of the
                      hair's radius / 10 for loaded scenes); `off` projects every segment
                      (default 0.1)
+  --near N           with --density: at most N segments projected one by one per point; in
+                     denser hair the density far field starts nearer (default 64; `off`)
   --far-field K      far field from BVH clusters smaller than K faces, used when --density
                      is off; `off` disables it (default off)
   --threads N        worker threads (default: all cores)
@@ -67,6 +69,10 @@ const MAX_LAYERS: usize = 8;
 const MIN_TRANSMITTANCE: f32 = 0.01;
 /// Voxels along the longest side of the density grid (128: ~18 MB for the built-in scene).
 const DENSITY_RESOLUTION: u32 = 128;
+/// Most segments projected one by one per shading point (`--near`, `Options::near_segments`):
+/// 64 leaves the built-in scene's error as it is (mean |ΔAO| against every segment projected
+/// 0.0022 either way) and keeps the cost per point nearly flat as the hair grows denser.
+const NEAR_SEGMENTS: u32 = 64;
 /// Seed of the per-pixel sample pattern.
 const PIXEL_SEED: u32 = 0x1e1_0000;
 
@@ -93,6 +99,7 @@ struct Args {
     faces: u32,
     far_field: Option<f32>,
     density: Option<f32>,
+    near: Option<u32>,
     threads: Option<usize>,
     outs: Vec<PathBuf>,
 }
@@ -113,6 +120,7 @@ impl Default for Args {
             faces: 256,
             far_field: None,
             density: Some(0.1),
+            near: Some(NEAR_SEGMENTS),
             threads: None,
             outs: Vec::new(),
         }
@@ -152,6 +160,7 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             "--faces",
             "--far-field",
             "--density",
+            "--near",
             "--threads",
             "--out",
         ];
@@ -200,6 +209,13 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             "--threads" => a.threads = Some(parse_count(&flag, &value, 1, 4_096)? as usize),
             "--far-field" => a.far_field = parse_optional(&flag, &value)?,
             "--density" => a.density = parse_optional(&flag, &value)?,
+            "--near" => {
+                a.near = if value.eq_ignore_ascii_case("off") {
+                    None
+                } else {
+                    Some(parse_count(&flag, &value, 1, 1 << 20)?)
+                }
+            }
             "--out" => a.outs.push(output::parse_out(&value)?),
             _ => unreachable!("flag checked against the known list"),
         }
@@ -406,6 +422,7 @@ impl Renderer {
         let opts = Options {
             far_field: args.far_field,
             density_beyond: args.density.map(|d| d * unit),
+            near_segments: args.near.filter(|_| args.density.is_some()),
             ..Default::default()
         };
         Ok(Renderer {
@@ -819,6 +836,11 @@ mod tests {
         assert_eq!(a.outs, vec![PathBuf::from("igloo.png")]);
         assert_eq!((a.width, a.height, a.spp, a.faces), (720, 486, 1, 256));
         assert_eq!(a.lighting, LightingChoice::Ao);
+        assert_eq!((a.density, a.near), (Some(0.1), Some(NEAR_SEGMENTS)));
+        let Ok(Command::Render(a)) = parse(&["--near", "off"]) else {
+            panic!("--near off must parse")
+        };
+        assert_eq!(a.near, None);
         let Ok(Command::Render(a)) = parse(&[
             "--width=96",
             "--height",
@@ -924,6 +946,8 @@ mod tests {
             &["--far-field", "-1"],
             &["--density", "0"],
             &["--density", "inf"],
+            &["--near", "0"],
+            &["--near", "-1"],
             &["--threads", "0"],
             &["--out", "a.pfm"],
             &["--out", "png"],

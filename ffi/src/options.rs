@@ -80,12 +80,21 @@ pub struct IglooVisibilityOptions {
     /// approximate; a few strand spacings is a good value. Takes precedence over `far_field`.
     /// 0 = off (the default); otherwise finite and > 0, and the scene must have a grid.
     pub density_beyond: f32,
+    /// With `density_beyond` (`igloo_scene_visibility`; ignored by `igloo_visibility`): project
+    /// at most this many segments one by one. Where more lie within `density_beyond` (dense
+    /// hair), the density far field starts nearer, at the distance of the nearest segment left
+    /// out, so that the cost per point stays about the same as hair grows denser. The point's
+    /// own strand, and for a surface point segments wholly below its horizon, do not count.
+    /// 0 = off (the default); otherwise `density_beyond` must be on.
+    pub near_segments: u32,
 }
 
 /// The `size` values this library accepts, oldest first. A new field appends a new entry.
-const KNOWN_SIZES: [usize; 2] = [
+const KNOWN_SIZES: [usize; 3] = [
     // Before `density_beyond`.
     std::mem::offset_of!(IglooVisibilityOptions, density_beyond),
+    // Before `near_segments`.
+    std::mem::offset_of!(IglooVisibilityOptions, near_segments),
     size_of::<IglooVisibilityOptions>(),
 ];
 
@@ -101,6 +110,7 @@ impl Default for IglooVisibilityOptions {
             far_field: 0.0,
             seed: 0,
             density_beyond: 0.0,
+            near_segments: 0,
         }
     }
 }
@@ -108,7 +118,8 @@ impl Default for IglooVisibilityOptions {
 /// Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
 /// (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
 /// `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
-/// `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off). NULL is a no-op. Thread-safe.
+/// `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off).
+/// NULL is a no-op. Thread-safe.
 ///
 /// # Safety
 /// `out` must be NULL or point to writable storage for one `IglooVisibilityOptions`.
@@ -191,6 +202,7 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
         max_distance: o.max_distance,
         far_field: off_or(o.far_field),
         density_beyond: off_or(o.density_beyond),
+        near_segments: (o.near_segments != 0).then_some(o.near_segments),
         seed: o.seed,
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
@@ -219,7 +231,7 @@ mod tests {
 
     #[test]
     fn sizes_and_flags_are_checked() {
-        for size in [0u32, 4, 31, 33, 40, 1 << 20] {
+        for size in [0u32, 4, 31, 33, 44, 1 << 20] {
             let o = IglooVisibilityOptions {
                 size,
                 ..Default::default()
@@ -244,5 +256,15 @@ mod tests {
         // SAFETY: `o` is readable in full.
         let q = unsafe { read(&o) }.unwrap();
         assert_eq!(q.options.density_beyond, None);
+        let o = IglooVisibilityOptions {
+            size: std::mem::offset_of!(IglooVisibilityOptions, near_segments) as u32,
+            density_beyond: 0.5,
+            near_segments: 7, // beyond the caller's size: never read
+            ..Default::default()
+        };
+        // SAFETY: `o` is readable in full.
+        let q = unsafe { read(&o) }.unwrap();
+        assert_eq!(q.options.density_beyond, Some(0.5));
+        assert_eq!(q.options.near_segments, None);
     }
 }

@@ -259,6 +259,7 @@ fn reference(
         max_distance: o.max_distance,
         far_field: None,
         density_beyond: None,
+        near_segments: None,
         seed: o.seed,
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
@@ -440,15 +441,19 @@ fuzz_target!(|data: &[u8]| {
                 "a surface point took a strand id"
             );
         }
-        if o.density_beyond != 0.0 && o.size as usize == std::mem::size_of_val(&o) {
+        // `density_beyond` counts when the caller's struct holds it (both newer sizes do).
+        let has_density = o.density_beyond != 0.0
+            && o.size as usize > std::mem::offset_of!(IglooVisibilityOptions, density_beyond);
+        if has_density {
             assert!(has_grid, "density_beyond without a grid was accepted");
+        }
+        if o.near_segments != 0 && o.size as usize == std::mem::size_of_val(&o) {
+            assert!(has_density, "near_segments without density_beyond was accepted");
         }
 
         // Far field off: the reference path, `igloo::visibility_brute_force` over the same
         // segments (with their strand ids, so caps and skipped strands match) and triangles.
-        let density = o.density_beyond != 0.0
-            && o.size as usize == std::mem::size_of::<IglooVisibilityOptions>();
-        if o.far_field != 0.0 || density {
+        if o.far_field != 0.0 || has_density {
             continue;
         }
         let reference = reference(

@@ -212,7 +212,8 @@ impl<'a> Input<'a> {
         o.size = match self.u8() % 16 {
             0 => self.u32(),
             1 => std::mem::offset_of!(IglooVisibilityOptions, density_beyond) as u32,
-            2 => [0, 4, 8, 31, 33, 40, 64, u32::MAX][self.below(8) as usize],
+            2 => [0, 4, 8, 31, 33, 44, 64, u32::MAX][self.below(8) as usize],
+            3 => std::mem::offset_of!(IglooVisibilityOptions, near_segments) as u32,
             _ => std::mem::size_of::<IglooVisibilityOptions>() as u32,
         };
         o.flags = if self.u8() % 16 == 0 {
@@ -241,6 +242,11 @@ impl<'a> Input<'a> {
         o.density_beyond = match self.u8() % 4 {
             0 => self.float_in(0.0, 2.0),
             _ => 0.0,
+        };
+        o.near_segments = match self.u8() % 8 {
+            0 => self.below(64),
+            1 => self.u32(),
+            _ => 0,
         };
         Some(o)
     }

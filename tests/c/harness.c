@@ -267,6 +267,7 @@ static void test_options_default(void) {
     CHECK(o.far_field == 0.0f);
     CHECK(o.seed == 0);
     CHECK(o.density_beyond == 0.0f);
+    CHECK(o.near_segments == 0);
     igloo_visibility_options_default(NULL); /* a no-op */
     passed++;
 }
@@ -1160,6 +1161,31 @@ static void test_scene_density(void) {
     }
     CHECK(blocked_exact > 0.0);
     CHECK(blocked_dense > 0.5 * blocked_exact && blocked_dense < 2.0 * blocked_exact);
+    /* A cap on the near segments: in [0, 1]; one segment at most is projected, so the far field
+     * starts nearer and the result differs from the uncapped one. Without `density_beyond` the
+     * cap is an error. */
+    o.density_beyond = 0.5f;
+    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, dense, NULL, F),
+           IGLOO_OK);
+    o.near_segments = 1;
+    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, exact, NULL, F),
+           IGLOO_OK);
+    {
+        int differs = 0;
+        for (i = 0; i < F; i++) {
+            CHECK(exact[i] >= 0.0f && exact[i] <= 1.0f);
+            differs |= exact[i] != dense[i];
+        }
+        CHECK(differs);
+    }
+    o.density_beyond = 0.0f;
+    fill_outputs();
+    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, out_vis,
+                                  out_dir, F),
+           IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(outputs_untouched());
+    o.near_segments = 0;
+    o.density_beyond = 0.05f;
     /* A density far field radius is ignored by the brute-force call. */
     EXPECT(igloo_visibility(layout64, origin, up, NULL, 0, &o, out_vis, NULL, F), IGLOO_OK);
     igloo_scene_free(s);

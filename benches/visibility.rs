@@ -134,6 +134,14 @@ fn main() {
                     ..exact
                 },
             ),
+            (
+                "  ... and <= 64 near segments",
+                Options {
+                    density_beyond: Some(0.1),
+                    near_segments: Some(64),
+                    ..exact
+                },
+            ),
         ] {
             let t = Instant::now();
             let (got, st) = ao_stats(&scene, &layout, &strand_pts, &surface_pts, &opts);

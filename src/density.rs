@@ -14,18 +14,6 @@ use crate::math::{outer, Tensor};
 use crate::visibility::Segment;
 use glam::{UVec3, Vec3};
 
-/// One level of the pyramid.
-#[derive(Clone, Debug)]
-struct Level {
-    dims: UVec3,
-    voxel: f32,
-    /// `σ0` per voxel (1 / length).
-    sigma: Vec<f32>,
-    /// Per voxel: xx, yy, zz, xy, xz, yz of the mean direction tensor. Level 0 keeps none (it
-    /// would be six times the size of its densities) and borrows level 1's.
-    tensor: Vec<Tensor>,
-}
-
 /// The density pyramid of a set of strands. Every level's densities lie in one array and
 /// every level's tensors in another, so that a cone's steps, which change level as they go,
 /// index one array each.
@@ -77,92 +65,114 @@ impl DensityGrid {
         // One voxel of margin on every side keeps trilinear lookups inside.
         let origin = lo - Vec3::splat(voxel);
         let dims = (((hi - lo) / voxel).ceil().as_uvec3() + UVec3::splat(2)).max(UVec3::ONE);
-        let n = (dims.x * dims.y * dims.z) as usize;
-        let mut sigma = vec![0.0f32; n];
-        // Level 0 keeps no tensor (level 1's serves it), so the directions are summed straight
-        // into level 1's voxels, with the mass they carry: a level-0 tensor table would be six
-        // times the densities, and most of a prepared scene's peak memory.
-        let dims1 = (dims + UVec3::ONE) / 2;
-        let n1 = (dims1.x * dims1.y * dims1.z) as usize;
-        let (mut mass1, mut tensor1) = (vec![0.0f32; n1], vec![[0.0f32; 6]; n1]);
-        let idx = |c: UVec3| ((c.z * dims.y + c.y) * dims.x + c.x) as usize;
-        let idx1 = |c: UVec3| ((c.z * dims1.y + c.y) * dims1.x + c.x) as usize;
-        for seg in segments {
-            let d = seg.p1 - seg.p0;
-            let len = d.length();
-            // A finite segment can still be too long for f32 (its length overflows): it has no
-            // meaningful density, and its step count would never end.
-            if !(len > 0.0 && len.is_finite()) {
-                continue;
-            }
-            let t = outer(d / len);
-            let max_steps = 2 * (dims.x + dims.y + dims.z) as usize;
-            let steps = ((2.0 * len / voxel).ceil() as usize).clamp(1, max_steps);
-            let mass = seg.opacity * seg.width * len / steps as f32;
-            for k in 0..steps {
-                let p = seg.p0 + d * ((k as f32 + 0.5) / steps as f32);
-                let c = ((p - origin) / voxel).as_uvec3().min(dims - UVec3::ONE);
-                sigma[idx(c)] += mass;
-                let j = idx1(c / 2);
-                mass1[j] += mass;
-                for (a, b) in tensor1[j].iter_mut().zip(&t) {
-                    *a += mass * b;
-                }
-            }
-        }
-        let volume = voxel * voxel * voxel;
-        for s in sigma.iter_mut() {
-            *s /= volume;
-        }
-        for (m, t) in mass1.iter().zip(tensor1.iter_mut()) {
-            if *m > 0.0 {
-                for x in t.iter_mut() {
-                    *x /= *m;
-                }
-            }
-        }
-        let mut levels = vec![Level {
-            dims,
-            voxel,
-            sigma,
-            tensor: Vec::new(),
-        }];
-        let mut level1 = downsample(&levels[0]);
-        level1.tensor = tensor1;
-        levels.push(level1);
-        while levels.last().unwrap().dims.max_element() > 1 {
-            let prev = levels.last().unwrap();
-            levels.push(downsample(prev));
-        }
-        // Into one array each, freeing every level as it is copied.
-        let voxels: usize = levels.iter().map(|l| l.sigma.len()).sum();
-        let tensors: usize = levels.iter().map(|l| l.tensor.len()).sum();
-        let (mut sigma, mut tensor) = (Vec::with_capacity(voxels), Vec::with_capacity(tensors));
-        let mut index = Vec::with_capacity(levels.len());
-        for (i, l) in levels.iter_mut().enumerate() {
-            index.push(LevelIndex {
-                dims: l.dims,
-                voxel: l.voxel,
+        // Every level's size, halving to a single voxel, and where it lies in the two arrays
+        // (level 0 has no tensors: level 1's serve it). The arrays are allocated once and each
+        // level is built in place from the one below it.
+        let mut levels = Vec::new();
+        let (mut at, mut at_tensor, mut d) = (0u32, 0u32, dims);
+        loop {
+            let i = levels.len();
+            let n = d.x * d.y * d.z;
+            levels.push(LevelIndex {
+                dims: d,
+                voxel: voxel * (1u32 << i) as f32,
                 scale: 1.0 / (1u32 << i) as f32,
-                sigma: sigma.len() as u32,
-                sy: l.dims.x,
-                sz: l.dims.x * l.dims.y,
-                tensor: tensor.len() as u32,
-                ty: l.dims.x,
-                tz: l.dims.x * l.dims.y,
+                sigma: at,
+                sy: d.x,
+                sz: d.x * d.y,
+                tensor: at_tensor,
+                ty: d.x,
+                tz: d.x * d.y,
                 shift: 0,
             });
-            sigma.append(&mut l.sigma);
-            tensor.append(&mut l.tensor);
-            l.sigma.shrink_to_fit();
-            l.tensor.shrink_to_fit();
+            at += n;
+            if i > 0 {
+                at_tensor += n;
+            }
+            // At least two levels: level 0 borrows level 1's tensors.
+            if i > 0 && d.max_element() <= 1 {
+                break;
+            }
+            d = (d + UVec3::ONE) / 2;
         }
-        let one = index[1];
-        (index[0].tensor, index[0].ty, index[0].tz, index[0].shift) =
-            (one.tensor, one.ty, one.tz, 1);
+        let one = levels[1];
+        (
+            levels[0].tensor,
+            levels[0].ty,
+            levels[0].tz,
+            levels[0].shift,
+        ) = (one.tensor, one.ty, one.tz, 1);
+        let mut sigma = vec![0.0f32; at as usize];
+        let mut tensor = vec![[0.0f32; 6]; at_tensor as usize];
+        // Level 0 keeps no tensor, so the directions are summed straight into level 1's
+        // voxels, with the mass they carry: a level-0 tensor table would be six times the
+        // densities, and most of a prepared scene's peak memory.
+        let dims1 = one.dims;
+        let mut mass1 = vec![0.0f32; (dims1.x * dims1.y * dims1.z) as usize];
+        {
+            let sigma0 = &mut sigma[..(dims.x * dims.y * dims.z) as usize];
+            let tensor1 = &mut tensor[..mass1.len()];
+            let idx = |c: UVec3| ((c.z * dims.y + c.y) * dims.x + c.x) as usize;
+            let idx1 = |c: UVec3| ((c.z * dims1.y + c.y) * dims1.x + c.x) as usize;
+            for seg in segments {
+                let d = seg.p1 - seg.p0;
+                let len = d.length();
+                // A finite segment can still be too long for f32 (its length overflows): it has
+                // no meaningful density, and its step count would never end.
+                if !(len > 0.0 && len.is_finite()) {
+                    continue;
+                }
+                let t = outer(d / len);
+                let max_steps = 2 * (dims.x + dims.y + dims.z) as usize;
+                let steps = ((2.0 * len / voxel).ceil() as usize).clamp(1, max_steps);
+                let mass = seg.opacity * seg.width * len / steps as f32;
+                for k in 0..steps {
+                    let p = seg.p0 + d * ((k as f32 + 0.5) / steps as f32);
+                    let c = ((p - origin) / voxel).as_uvec3().min(dims - UVec3::ONE);
+                    sigma0[idx(c)] += mass;
+                    let j = idx1(c / 2);
+                    mass1[j] += mass;
+                    for (a, b) in tensor1[j].iter_mut().zip(&t) {
+                        *a += mass * b;
+                    }
+                }
+            }
+            let volume = voxel * voxel * voxel;
+            for s in sigma0.iter_mut() {
+                *s /= volume;
+            }
+            for (m, t) in mass1.iter().zip(tensor1.iter_mut()) {
+                if *m > 0.0 {
+                    for x in t.iter_mut() {
+                        *x /= *m;
+                    }
+                }
+            }
+        }
+        drop(mass1);
+        for i in 1..levels.len() {
+            let (from, to) = (levels[i - 1], levels[i]);
+            let (below, here) = sigma.split_at_mut(to.sigma as usize);
+            let below = &below[from.sigma as usize..];
+            let here = &mut here[..(to.dims.x * to.dims.y * to.dims.z) as usize];
+            if i == 1 {
+                // Level 1's tensors came from the deposit above.
+                downsample(from.dims, below, None, to.dims, here, None);
+            } else {
+                let (tb, th) = tensor.split_at_mut(to.tensor as usize);
+                downsample(
+                    from.dims,
+                    below,
+                    Some(&tb[from.tensor as usize..]),
+                    to.dims,
+                    here,
+                    Some(&mut th[..here.len()]),
+                );
+            }
+        }
         DensityGrid {
             origin,
-            levels: index,
+            levels,
             sigma,
             tensor,
         }
@@ -323,43 +333,46 @@ struct Run {
     end: usize,
 }
 
-/// Halve a level's resolution by averaging 2x2x2 blocks (σ by volume, the tensor by mass).
-fn downsample(l: &Level) -> Level {
-    let dims = (l.dims + UVec3::ONE) / 2;
-    let n = (dims.x * dims.y * dims.z) as usize;
-    let mut sigma = vec![0.0f32; n];
-    let mut tensor = vec![[0.0f32; 6]; n];
-    for z in 0..l.dims.z {
-        for y in 0..l.dims.y {
-            for x in 0..l.dims.x {
-                let i = ((z * l.dims.y + y) * l.dims.x + x) as usize;
-                let s = l.sigma[i];
+/// Halve a level's resolution by averaging 2x2x2 blocks (σ by volume, the tensor by mass):
+/// from `sigma` (and `tensor`, if the level below has its own) of size `dims` into `out` (and
+/// `out_tensor`) of size `out_dims`, both zeroed.
+fn downsample(
+    dims: UVec3,
+    sigma: &[f32],
+    tensor: Option<&[Tensor]>,
+    out_dims: UVec3,
+    out: &mut [f32],
+    mut out_tensor: Option<&mut [Tensor]>,
+) {
+    for z in 0..dims.z {
+        for y in 0..dims.y {
+            for x in 0..dims.x {
+                let i = ((z * dims.y + y) * dims.x + x) as usize;
+                let s = sigma[i];
                 if s == 0.0 {
                     continue;
                 }
-                let j = (((z / 2) * dims.y + y / 2) * dims.x + x / 2) as usize;
-                sigma[j] += s;
-                if let Some(t) = l.tensor.get(i) {
-                    for (a, b) in tensor[j].iter_mut().zip(t) {
+                let j = (((z / 2) * out_dims.y + y / 2) * out_dims.x + x / 2) as usize;
+                out[j] += s;
+                if let (Some(t), Some(ot)) = (tensor, out_tensor.as_deref_mut()) {
+                    for (a, b) in ot[j].iter_mut().zip(&t[i]) {
                         *a += s * b;
                     }
                 }
             }
         }
     }
-    for (s, t) in sigma.iter_mut().zip(tensor.iter_mut()) {
-        if *s > 0.0 {
-            for x in t.iter_mut() {
-                *x /= *s;
+    if let Some(ot) = out_tensor {
+        for (s, t) in out.iter().zip(ot.iter_mut()) {
+            if *s > 0.0 {
+                for x in t.iter_mut() {
+                    *x /= *s;
+                }
             }
         }
-        *s /= 8.0;
     }
-    Level {
-        dims,
-        voxel: l.voxel * 2.0,
-        sigma,
-        tensor,
+    for s in out.iter_mut() {
+        *s /= 8.0;
     }
 }
 

@@ -297,11 +297,18 @@ impl Polygon {
     /// circle. Its covered solid angle is then its own, in closed form.
     pub fn single_face(&self, layout: &Layout) -> Option<(usize, f64)> {
         let corners = self.corners();
-        let face0 = layout.face_at_plane(corners[0].x, corners[0].y);
-        let inside = corners[1..]
+        // The rings first (a table lookup each), the azimuths only if they agree.
+        let ring = layout.ring_at(corners[0].length_squared());
+        if corners[1..]
             .iter()
-            .all(|c| layout.face_at_plane(c.x, c.y) == face0)
-            && layout.ring_at(self.distance_sq_lower_bound()) == layout.ring_of_face(face0);
+            .any(|c| layout.ring_at(c.length_squared()) != ring)
+            || layout.ring_at(self.distance_sq_lower_bound()) != ring
+        {
+            return None;
+        }
+        let face_of = |c: &Vec2| layout.face_in_ring(ring, crate::math::atan2(c.y, c.x));
+        let face0 = face_of(&corners[0]);
+        let inside = corners[1..].iter().all(|c| face_of(c) == face0);
         inside.then(|| {
             let dir = |c: Vec2| glam::DVec3::new(c.x as f64, c.y as f64, 1.0);
             let omega = (1..corners.len() - 1)

@@ -419,14 +419,19 @@ proptest! {
     }
 }
 
-/// The density far field: close to the full computation, and far fewer segments per point.
-#[test]
-fn density_far_field_is_close_to_full() {
+/// 3,000 strands over the ground, prepared with a density grid of 96 voxels, and F = 256.
+fn density_fixture() -> (Strands, Scene, Layout) {
     let strands = hair(3000);
     let scene = Scene::new(strands.clone(), ground())
         .unwrap()
         .with_density(96);
-    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    (strands, scene, Layout::new(LayoutParams::new(256)).unwrap())
+}
+
+/// The density far field: close to the full computation, and far fewer segments per point.
+#[test]
+fn density_far_field_is_close_to_full() {
+    let (strands, scene, l) = density_fixture();
     let (surf, strand) = points(&strands, 60);
     let full = Options::default();
     for (name, pts) in [("surface", &surf), ("strand", &strand)] {
@@ -468,11 +473,7 @@ fn density_far_field_is_close_to_full() {
 /// full computation; without `density_beyond` it is an error.
 #[test]
 fn near_segment_cap_moves_the_far_field_nearer() {
-    let strands = hair(3000);
-    let scene = Scene::new(strands.clone(), ground())
-        .unwrap()
-        .with_density(96);
-    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let (strands, scene, l) = density_fixture();
     let (surf, strand) = points(&strands, 60);
     let density = Options {
         density_beyond: Some(0.3),

@@ -950,78 +950,72 @@ static void test_scene(void) {
     SCENE_FAILS(&st, NULL, 0, IGLOO_ERROR_INVALID_ARGUMENT);
 
     /* ---- igloo_scene_visibility failures ---- */
-#define SVIS_FAILS(call, want)                                                                  \
-    do {                                                                                        \
-        fill_outputs();                                                                         \
-        EXPECT(call, want);                                                                     \
-        CHECK(outputs_untouched());                                                             \
-    } while (0)
-    SVIS_FAILS(igloo_scene_visibility(NULL, layout64, origin, up, IGLOO_NO_STRAND, NULL, out_vis,
-                                      out_dir, F),
-               IGLOO_ERROR_NULL_POINTER);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, NULL, origin, up, IGLOO_NO_STRAND, NULL,
-                                      out_vis, out_dir, F),
-               IGLOO_ERROR_NULL_POINTER);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
-                                      NULL, out_dir, F),
-               IGLOO_ERROR_NULL_POINTER);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
-                                      NULL, NULL, 0),
-               IGLOO_ERROR_BUFFER_TOO_SMALL);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
-                                      out_vis, out_dir, 0),
-               IGLOO_ERROR_BUFFER_TOO_SMALL);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
-                                      out_vis, out_dir, F - 1),
-               IGLOO_ERROR_BUFFER_TOO_SMALL);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
-                                      out_vis, out_dir, SIZE_MAX),
-               IGLOO_ERROR_INVALID_ARGUMENT);
+    VIS_FAILS(igloo_scene_visibility(NULL, layout64, origin, up, IGLOO_NO_STRAND, NULL, out_vis,
+                                     out_dir, F),
+              IGLOO_ERROR_NULL_POINTER);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, NULL, origin, up, IGLOO_NO_STRAND, NULL,
+                                     out_vis, out_dir, F),
+              IGLOO_ERROR_NULL_POINTER);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
+                                     NULL, out_dir, F),
+              IGLOO_ERROR_NULL_POINTER);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
+                                     NULL, NULL, 0),
+              IGLOO_ERROR_BUFFER_TOO_SMALL);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
+                                     out_vis, out_dir, 0),
+              IGLOO_ERROR_BUFFER_TOO_SMALL);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
+                                     out_vis, out_dir, F - 1),
+              IGLOO_ERROR_BUFFER_TOO_SMALL);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, NULL,
+                                     out_vis, out_dir, SIZE_MAX),
+              IGLOO_ERROR_INVALID_ARGUMENT);
     igloo_visibility_options_default(&o);
     o.flags = IGLOO_STRAND_POINT;
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, &o,
-                                      out_vis, out_dir, F),
-               IGLOO_ERROR_BUFFER_TOO_SMALL);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, TUFT_STRANDS, &o,
-                                      out_vis, out_dir, 2 * F),
-               IGLOO_ERROR_INVALID_ARGUMENT);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, UINT32_MAX - 1, &o,
-                                      out_vis, out_dir, 2 * F),
-               IGLOO_ERROR_INVALID_ARGUMENT);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, &o,
+                                     out_vis, out_dir, F),
+              IGLOO_ERROR_BUFFER_TOO_SMALL);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, TUFT_STRANDS, &o,
+                                     out_vis, out_dir, 2 * F),
+              IGLOO_ERROR_INVALID_ARGUMENT);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, UINT32_MAX - 1, &o,
+                                     out_vis, out_dir, 2 * F),
+              IGLOO_ERROR_INVALID_ARGUMENT);
     /* A surface point lies on no strand. */
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, 0, NULL, out_vis, out_dir,
-                                      F),
-               IGLOO_ERROR_INVALID_ARGUMENT);
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, vec3(0, 0, 0),
-                                      IGLOO_NO_STRAND, NULL, out_vis, out_dir, F),
-               IGLOO_ERROR_INVALID_ARGUMENT);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, 0, NULL, out_vis, out_dir,
+                                     F),
+              IGLOO_ERROR_INVALID_ARGUMENT);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, vec3(0, 0, 0),
+                                     IGLOO_NO_STRAND, NULL, out_vis, out_dir, F),
+              IGLOO_ERROR_INVALID_ARGUMENT);
     for (b = 0; b < 3; b++) {
         for (c = 0; c < 3; c++) {
             IglooVec3 p = origin, n = up;
             *(c == 0 ? &p.x : c == 1 ? &p.y : &p.z) = bad_floats[b];
             *(c == 0 ? &n.x : c == 1 ? &n.y : &n.z) = bad_floats[b];
-            SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, p, up, IGLOO_NO_STRAND, NULL,
-                                              out_vis, out_dir, F),
-                       IGLOO_ERROR_INVALID_ARGUMENT);
-            SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, n, IGLOO_NO_STRAND,
-                                              NULL, out_vis, out_dir, F),
-                       IGLOO_ERROR_INVALID_ARGUMENT);
+            VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, p, up, IGLOO_NO_STRAND, NULL,
+                                             out_vis, out_dir, F),
+                      IGLOO_ERROR_INVALID_ARGUMENT);
+            VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, n, IGLOO_NO_STRAND,
+                                             NULL, out_vis, out_dir, F),
+                      IGLOO_ERROR_INVALID_ARGUMENT);
         }
         for (c = 0; c < OPTION_FLOATS; c++) {
             o = options_with(c, bad_floats[b]);
             if (c == 3 && b == 1) {
                 continue; /* max_distance = +INFINITY is valid (tested above) */
             }
-            SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND,
-                                              &o, out_vis, out_dir, F),
-                       IGLOO_ERROR_INVALID_ARGUMENT);
+            VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND,
+                                             &o, out_vis, out_dir, F),
+                      IGLOO_ERROR_INVALID_ARGUMENT);
         }
     }
     igloo_visibility_options_default(&o);
     o.size = 0;
-    SVIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, &o,
-                                      out_vis, out_dir, F),
-               IGLOO_ERROR_INVALID_ARGUMENT);
+    VIS_FAILS(igloo_scene_visibility(tuft_scene, layout64, origin, up, IGLOO_NO_STRAND, &o,
+                                     out_vis, out_dir, F),
+              IGLOO_ERROR_INVALID_ARGUMENT);
 
     CHECK(igloo_scene_segment_count(NULL) == 0);
     CHECK(igloo_scene_triangle_count(NULL) == 0);
@@ -1137,11 +1131,9 @@ static void test_scene_density(void) {
     /* Without a grid, asking for the density far field is an error; outputs stay untouched. */
     igloo_visibility_options_default(&o);
     o.density_beyond = 0.05f;
-    fill_outputs();
-    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, out_vis,
-                                  out_dir, F),
-           IGLOO_ERROR_INVALID_ARGUMENT);
-    CHECK(outputs_untouched());
+    VIS_FAILS(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, out_vis,
+                                     out_dir, F),
+              IGLOO_ERROR_INVALID_ARGUMENT);
     EXPECT(igloo_scene_add_density(s, 0), IGLOO_ERROR_INVALID_ARGUMENT);
     EXPECT(igloo_scene_add_density(s, 1), IGLOO_ERROR_INVALID_ARGUMENT);
     EXPECT(igloo_scene_add_density(s, 513), IGLOO_ERROR_INVALID_ARGUMENT);
@@ -1179,11 +1171,9 @@ static void test_scene_density(void) {
         CHECK(differs);
     }
     o.density_beyond = 0.0f;
-    fill_outputs();
-    EXPECT(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, out_vis,
-                                  out_dir, F),
-           IGLOO_ERROR_INVALID_ARGUMENT);
-    CHECK(outputs_untouched());
+    VIS_FAILS(igloo_scene_visibility(s, layout64, origin, up, IGLOO_NO_STRAND, &o, out_vis,
+                                     out_dir, F),
+              IGLOO_ERROR_INVALID_ARGUMENT);
     o.near_segments = 0;
     o.density_beyond = 0.05f;
     /* A density far field radius is ignored by the brute-force call. */

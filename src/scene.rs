@@ -180,12 +180,12 @@ impl Scene {
         let reach = opts
             .max_distance
             .min(density.map_or(f32::INFINITY, |d| d.1));
-        let culled = |n: &Node, r: f32| {
-            (surface && n.max_height(p, point.axis) <= 0.0) || n.distance_sq(p) > r * r
+        let culled = |n: &Node, r_sq: f32| {
+            (surface && n.max_height(p, point.axis) <= 0.0) || n.distance_sq(p) > r_sq
         };
 
         accel::walk(&self.triangle_nodes, &mut stack, |_, n| {
-            if culled(n, opts.max_distance) {
+            if culled(n, opts.max_distance * opts.max_distance) {
                 return false;
             }
             if n.is_leaf() {
@@ -218,7 +218,7 @@ impl Scene {
         let mut seq = 0u32;
         let mut reach2 = reach * reach;
         accel::walk(&self.segment_nodes, &mut stack, |ni, n| {
-            if culled(n, reach) || n.distance_sq(p) > reach2 {
+            if culled(n, reach2) {
                 return false;
             }
             if let Some(limit) = far {
@@ -268,11 +268,11 @@ impl Scene {
         });
         let mut from = density.map(|d| d.1);
         if let Some(k) = cap {
+            let top = near.peek().map(|n| n.0);
             let mut kept = std::mem::take(&mut near).into_vec();
-            if kept.len() > k as usize {
+            if let Some(r2) = top.filter(|_| kept.len() > k as usize) {
                 // The (k + 1)-th nearest is the heap's top: the far field starts there, and
                 // the segments nearer than it (all of them if it ties with others) are kept.
-                let r2 = kept.iter().map(|n| n.0).max().expect("non-empty");
                 kept.retain(|n| n.0 < r2);
                 let r = f32::from_bits(r2).sqrt();
                 q.set_clip_radius(r);

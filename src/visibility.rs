@@ -209,8 +209,9 @@ pub struct Options {
     /// one. Where more lie within `density_beyond` (dense hair), the density far field starts
     /// nearer, at the distance of the nearest segment left out, so that the cost per point
     /// stays about the same as the hair grows denser while the far field, denser too, grows
-    /// more accurate. The shading point's own strand does not count. `None` (the default)
-    /// keeps `density_beyond` everywhere; otherwise at least 1.
+    /// more accurate. The shading point's own strand does not count, nor, at a surface point,
+    /// a segment wholly below its horizon. Ignored by [`visibility_brute_force`]. `None` (the
+    /// default) keeps `density_beyond` everywhere; otherwise at least 1.
     pub near_segments: Option<u32>,
     /// Seed of the frame rotation and the hashed selections.
     pub seed: u32,

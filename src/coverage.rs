@@ -724,34 +724,34 @@ impl EdgeCoverage {
         };
         let base = hemi * layout.face_count();
         let radii = layout.ring_radii();
-        // acos(d / r) where the line reaches inside the circle of radius r, else -1.
-        let reach = |r: f64| {
-            if r.is_infinite() {
-                FRAC_PI_2
-            } else if d < r {
-                (d / r).acos()
-            } else {
-                -1.0
-            }
-        };
-        let mut r_lo = 0.0;
+        let mut r_in = 0.0;
+        // acos(d / r_in) for the ring's inner circle, carried from the previous ring's outer
+        // one; -1 where the line does not reach inside the circle.
+        let mut h_in = -1.0;
         for (i, ring) in layout.rings().iter().enumerate() {
             let r_out = radii[i];
+            let h_out = if r_out.is_infinite() {
+                FRAC_PI_2
+            } else if d < r_out {
+                (d / r_out).acos()
+            } else {
+                -1.0
+            };
+            let (r_lo, h_lo) = (
+                std::mem::replace(&mut r_in, r_out),
+                std::mem::replace(&mut h_in, h_out),
+            );
             if r_lo >= r_max {
-                // This ring and every one after it hold the whole edge inside their inner
-                // circle.
-                break;
+                continue; // the edge runs inside this ring's inner circle
             }
-            let r_in = std::mem::replace(&mut r_lo, r_out);
             let g_in = 1.0 - ring.cos_inner;
             let c = (1.0 - ring.cos_outer) - g_in;
             let dirty = hemi * layout.rings().len() + i;
-            if r_out <= r_min || d >= r_out {
+            if r_out <= r_min || h_out < 0.0 {
                 // Beyond the outer circle all along.
                 self.constant(base, ring, dirty, alpha + x_lo, alpha + x_hi, sign * c);
                 continue;
             }
-            let (h_lo, h_out) = (reach(r_in), reach(r_out));
             // Beyond the outer circle where |x| > h_out; in the annulus where h_lo <= |x| <= h_out.
             self.constant(
                 base,

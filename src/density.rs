@@ -20,6 +20,8 @@ use glam::{UVec3, Vec3};
 #[derive(Clone, Debug)]
 pub struct DensityGrid {
     origin: Vec3,
+    /// Size of a level-0 voxel (level `i`'s are `2^i` times as large).
+    voxel: f32,
     levels: Vec<LevelIndex>,
     sigma: Vec<f32>,
     tensor: Vec<Tensor>,
@@ -29,7 +31,6 @@ pub struct DensityGrid {
 #[derive(Clone, Copy, Debug)]
 struct LevelIndex {
     dims: UVec3,
-    voxel: f32,
     /// Level-0 voxel coordinates to this level's.
     scale: f32,
     sigma: u32,
@@ -75,7 +76,6 @@ impl DensityGrid {
             let n = d.x * d.y * d.z;
             levels.push(LevelIndex {
                 dims: d,
-                voxel: voxel * (1u32 << i) as f32,
                 scale: 1.0 / (1u32 << i) as f32,
                 sigma: at,
                 sy: d.x,
@@ -172,6 +172,7 @@ impl DensityGrid {
         }
         DensityGrid {
             origin,
+            voxel,
             levels,
             sigma,
             tensor,
@@ -180,7 +181,7 @@ impl DensityGrid {
 
     /// Size of a level-0 voxel.
     pub fn voxel(&self) -> f32 {
-        self.levels[0].voxel
+        self.voxel
     }
 
     /// Bytes held.
@@ -208,7 +209,7 @@ impl DensityGrid {
         if !(t0 >= 0.0 && cone > 0.0 && step > 0.0) {
             return;
         }
-        let v0 = self.levels[0].voxel;
+        let v0 = self.voxel;
         let half = 0.5 * v0;
         let top = self.levels.len() - 1;
         // No direction meets the box nearer than its distance from `x`. From there on steps are
@@ -248,8 +249,10 @@ impl DensityGrid {
     }
 
     fn bounds(&self) -> (Vec3, Vec3) {
-        let base = &self.levels[0];
-        (self.origin, self.origin + base.dims.as_vec3() * base.voxel)
+        (
+            self.origin,
+            self.origin + self.levels[0].dims.as_vec3() * self.voxel,
+        )
     }
 
     /// Optical depth `∫ σ(x + t v, v) dt` along unit direction `v` from `x`, from the start of
@@ -265,7 +268,7 @@ impl DensityGrid {
         let t1 = t1.min(a.max(b).min_element());
         // Level-0 voxel coordinates along the ray, and the direction's weights for the tensor's
         // quadratic form `vᵀ T v` (xx, yy, zz, 2xy, 2xz, 2yz).
-        let v0 = self.levels[0].voxel;
+        let v0 = self.voxel;
         let (g0, gv) = ((x - self.origin) / v0, v / v0);
         let w = [
             v.x * v.x,

@@ -210,10 +210,7 @@ impl Scene {
         // which narrows as it fills: the far field starts at the farthest of them, and the `k`
         // nearer ones are projected.
         let cap = opts.near_segments.filter(|_| density.is_some());
-        let own = match point.kind {
-            PointKind::Strand { strand } => strand,
-            PointKind::Surface => None,
-        };
+        let own = q.own_strand();
         near.clear();
         let mut seq = 0u32;
         let mut reach2 = reach * reach;

@@ -529,12 +529,12 @@ impl<'a> Query<'a> {
         self.point.kind == PointKind::Surface
     }
 
-    /// The strand the point lies on.
     /// Clip segments to this distance from now on (where the far field takes over).
     pub(crate) fn set_clip_radius(&mut self, r: f32) {
         self.clip_radius = r;
     }
 
+    /// The strand the point lies on.
     pub(crate) fn own_strand(&self) -> Option<u32> {
         match self.point.kind {
             PointKind::Strand { strand } => strand,

@@ -38,6 +38,15 @@ impl Node {
         let corner = Vec3::select(axis.cmpgt(Vec3::ZERO), self.max, self.min);
         axis.dot(corner - p)
     }
+    /// Whether the ray from `o` along the direction whose reciprocal is `inv` meets the box
+    /// between distances 0 and `t_max` (slab test).
+    #[inline]
+    pub fn ray_enters(&self, o: Vec3, inv: Vec3, t_max: f32) -> bool {
+        let (a, b) = ((self.min - o) * inv, (self.max - o) * inv);
+        let near = a.min(b).max_element().max(0.0);
+        let far = a.max(b).min_element().min(t_max);
+        near <= far
+    }
 }
 
 /// Depth-first walk from the root: `visit(index, node)` handles a node (a leaf's primitives

@@ -131,9 +131,14 @@ pub fn look_at(eye: Vec3, target: Vec3, up: Vec3) -> glam::Mat4 {
 pub fn uv_sphere(center: Vec3, radius: f32, rings: u32) -> Vec<Triangle> {
     let rings = rings.max(2);
     let sectors = 2 * rings;
+    // Exactly shared corners (the seam's last column is its first, each pole one point), so
+    // that the sphere is closed edge for edge.
     let vertex = |i: u32, j: u32| {
+        if i == 0 || i == rings {
+            return center + Vec3::new(0.0, if i == 0 { radius } else { -radius }, 0.0);
+        }
         let theta = std::f32::consts::PI * i as f32 / rings as f32;
-        let phi = std::f32::consts::TAU * j as f32 / sectors as f32;
+        let phi = std::f32::consts::TAU * (j % sectors) as f32 / sectors as f32;
         center
             + radius
                 * Vec3::new(

@@ -9,6 +9,13 @@
 //! estimates the density seen along a direction `v`. A face of angular size `a` is traced as a
 //! cone: at distance `t` it is `t a` across, and samples the level whose voxels are that big,
 //! so each step averages the density over the face's cross-section.
+//!
+//! Beer-Lambert's `exp(-σ t)` is the limit of strands much thinner than the face. Near the
+//! point a strand covers a fair part of a face (a `0.012` strand fills three quarters of an
+//! `F = 256` face at distance `0.1`), and what it leaves is `1 - α f`, as the near field
+//! counts it, not `exp(-α f)`: each step's depth is scaled to match (see
+//! [`finite_width_factor`]; with the strands' mean opacity and width). Without it the far
+//! field was too bright against Embree by 0.001 to 0.003 AO.
 
 use crate::math::{outer, Tensor};
 use crate::visibility::Segment;
@@ -25,6 +32,10 @@ pub struct DensityGrid {
     levels: Vec<LevelIndex>,
     sigma: Vec<f32>,
     tensor: Vec<Tensor>,
+    /// The `α w L`-weighted mean opacity and width of the strands, for
+    /// [`finite_width_factor`].
+    mean_opacity: f32,
+    mean_width: f32,
 }
 
 /// Where one level lies in [`DensityGrid`]'s arrays.
@@ -109,6 +120,7 @@ impl DensityGrid {
         // densities, and most of a prepared scene's peak memory.
         let dims1 = one.dims;
         let mut mass1 = vec![0.0f32; (dims1.x * dims1.y * dims1.z) as usize];
+        let (mut m_sum, mut m_alpha, mut m_width) = (0.0f64, 0.0f64, 0.0f64);
         {
             let sigma0 = &mut sigma[..(dims.x * dims.y * dims.z) as usize];
             let tensor1 = &mut tensor[..mass1.len()];
@@ -123,6 +135,10 @@ impl DensityGrid {
                     continue;
                 }
                 let t = outer(d / len);
+                let m = (seg.opacity * seg.width * len) as f64;
+                m_sum += m;
+                m_alpha += m * seg.opacity as f64;
+                m_width += m * seg.width as f64;
                 let max_steps = 2 * (dims.x + dims.y + dims.z) as usize;
                 let steps = ((2.0 * len / voxel).ceil() as usize).clamp(1, max_steps);
                 let mass = seg.opacity * seg.width * len / steps as f32;
@@ -170,12 +186,19 @@ impl DensityGrid {
                 );
             }
         }
+        let (mean_opacity, mean_width) = if m_sum > 0.0 {
+            ((m_alpha / m_sum) as f32, (m_width / m_sum) as f32)
+        } else {
+            (0.0, 0.0)
+        };
         DensityGrid {
             origin,
             voxel,
             levels,
             sigma,
             tensor,
+            mean_opacity,
+            mean_width,
         }
     }
 
@@ -193,8 +216,10 @@ impl DensityGrid {
     /// the grid's box begins, if farther) out to `t_max`: each step is
     /// `step` times the cone's width there (at least half a level-0 voxel) and samples the
     /// level whose voxels are about that wide, so that a voxel already averages the density
-    /// over the cone's cross-section. The steps depend on the distance alone, not on the
-    /// direction, so one schedule serves every face of a shading point.
+    /// over the cone's cross-section. Each step also carries [`finite_width_factor`] for the
+    /// strands' mean opacity and width against the cone's width there. The steps depend on
+    /// the distance alone, not on the direction, so one schedule serves every face of a
+    /// shading point.
     pub fn cone_schedule(
         &self,
         x: Vec3,
@@ -236,7 +261,9 @@ impl DensityGrid {
                 });
             }
             let dt = width * step;
-            out.steps.push((t, dt));
+            let c =
+                finite_width_factor(self.mean_opacity, self.mean_width / ((t + 0.5 * dt) * cone));
+            out.steps.push((t, dt, c));
             out.runs.last_mut().expect("pushed above").end = out.steps.len();
             t += dt;
         }
@@ -257,7 +284,8 @@ impl DensityGrid {
 
     /// Optical depth `∫ σ(x + t v, v) dt` along unit direction `v` from `x`, from the start of
     /// `schedule` to `t1`, through the schedule's steps (the cone it was made for), each
-    /// sampling the voxel at its middle. A schedule that ends before `t1` ends the integral.
+    /// sampling the voxel at its middle and scaled by its finite-width factor. A schedule
+    /// that ends before `t1` ends the integral.
     pub fn optical_depth(&self, x: Vec3, v: Vec3, t1: f32, schedule: &ConeSchedule) -> f32 {
         // Clip to the grid's box first. Inside it every level's voxel coordinates are in range
         // (each level covers at least level 0's box), up to rounding, which the clamp absorbs.
@@ -283,8 +311,10 @@ impl DensityGrid {
         // the strands): the steps before are skipped, and the one it enters in is cut.
         let mut first = 0;
         let mut cut = None;
-        if schedule.steps.first().is_some_and(|&(t, _)| enter > t) {
-            first = schedule.steps.partition_point(|&(t, dt)| t + dt <= enter);
+        if schedule.steps.first().is_some_and(|&(t, _, _)| enter > t) {
+            first = schedule
+                .steps
+                .partition_point(|&(t, dt, _)| t + dt <= enter);
             cut = Some(enter);
         }
         for run in &schedule.runs {
@@ -296,7 +326,7 @@ impl DensityGrid {
             let max = l.dims - UVec3::ONE;
             let sigma = &self.sigma[l.sigma as usize..];
             let tensor = &self.tensor[l.tensor as usize..];
-            for &(t, full) in &schedule.steps[first..run.end] {
+            for &(t, full, corr) in &schedule.steps[first..run.end] {
                 let (t, full) = match cut.take() {
                     Some(e) => (e, t + full - e),
                     None => (t, full),
@@ -312,7 +342,7 @@ impl DensityGrid {
                     let [xx, yy, zz, xy, xz, yz] = tensor[(c.x + c.y * l.ty + c.z * l.tz) as usize];
                     let q = xx * w[0] + yy * w[1] + zz * w[2] + xy * w[3] + xz * w[4] + yz * w[5];
                     let m = 1.0 - q;
-                    tau += s * (if m > 0.0 { m } else { 0.0 }).sqrt() * dt;
+                    tau += s * (if m > 0.0 { m } else { 0.0 }).sqrt() * dt * corr;
                 }
             }
             first = run.end;
@@ -322,10 +352,11 @@ impl DensityGrid {
 }
 
 /// The steps of one cone ([`DensityGrid::cone_schedule`]), shared by every face of a shading
-/// point: `(start, length)` per step, grouped in runs that sample one level.
+/// point: `(start, length, finite-width factor)` per step, grouped in runs that sample one
+/// level.
 #[derive(Clone, Debug, Default)]
 pub struct ConeSchedule {
-    steps: Vec<(f32, f32)>,
+    steps: Vec<(f32, f32, f32)>,
     runs: Vec<Run>,
 }
 
@@ -334,6 +365,21 @@ struct Run {
     level: usize,
     /// One past this run's last step.
     end: usize,
+}
+
+/// How much more optical depth strands of finite width give a face than Beer-Lambert's
+/// `α f` each: a strand of opacity `alpha` that covers the fraction `f` of a face's
+/// cross-section leaves `1 - α min(1, f)` of it (the product the near field takes per
+/// segment), which is `exp(-α f c)` for this `c`. It is 1 in the limit of thin strands
+/// (`f -> 0`), above 1 for strands a fair part of the face's width, and below 1 once a strand
+/// is wider than the face (Beer-Lambert would let it block more than the whole face).
+pub(crate) fn finite_width_factor(alpha: f32, f: f32) -> f32 {
+    let x = alpha * f.min(1.0);
+    if !(x > 1e-4 && f.is_finite()) {
+        return 1.0;
+    }
+    // An opaque strand over the whole face would need an infinite depth: 1e-3 transmittance.
+    -(1.0 - x.min(0.999)).ln() / (alpha * f)
 }
 
 /// Halve a level's resolution by averaging 2x2x2 blocks (σ by volume, the tensor by mass):
@@ -390,7 +436,7 @@ mod tests {
     /// (y, z) column of an `N`-voxel grid (two rows along its edges fix the grid's bounds at
     /// the cube), so the density seen across them is `N^2 w alpha` per unit volume.
     fn slab() -> (Vec<Segment>, f32) {
-        let (w, alpha) = (1e-3, 0.5);
+        let (w, alpha) = (1e-5, 0.5);
         let row = |y: f32, z: f32| {
             (0..8).map(move |i| Segment {
                 p0: Vec3::new(i as f32 / 8.0, y, z),
@@ -465,5 +511,62 @@ mod tests {
             0.1,
         );
         assert_eq!(miss, 0.0);
+    }
+
+    /// A strand of opacity `α` over the fraction `f` of a face leaves `1 - α min(1, f)`.
+    #[test]
+    fn finite_width_factor_matches_the_per_segment_product() {
+        for alpha in [0.1f32, 0.35, 1.0] {
+            for f in [0.01f32, 0.1, 0.5, 0.9, 1.0, 3.0] {
+                let c = finite_width_factor(alpha, f);
+                let want = (1.0 - alpha * f.min(1.0)).max(1e-3);
+                let got = (-alpha * f * c).exp();
+                assert!(
+                    (got - want).abs() < 1e-4,
+                    "α {alpha} f {f}: {got} vs {want}"
+                );
+            }
+        }
+        // Thin strands are Beer-Lambert; degenerate inputs change nothing.
+        assert!((finite_width_factor(0.35, 1e-5) - 1.0).abs() < 1e-4);
+        for (alpha, f) in [
+            (0.0, 0.5),
+            (0.5, f32::INFINITY),
+            (0.5, f32::NAN),
+            (0.5, 0.0),
+        ] {
+            assert_eq!(finite_width_factor(alpha, f), 1.0);
+        }
+    }
+
+    /// The wider the strands against the cone, the deeper the same slab looks than its
+    /// density times its length, by the factors of the steps: above 1, largest nearest.
+    #[test]
+    fn wide_strands_deepen_the_cone() {
+        let (thin, _) = slab();
+        let k = 30.0;
+        let wide: Vec<Segment> = thin
+            .iter()
+            .map(|s| Segment {
+                width: s.width * k,
+                ..*s
+            })
+            .collect();
+        let x = Vec3::new(0.5, 0.3, 0.5);
+        let (t0, t1, cone) = (0.05, 0.4, 0.02);
+        let (thin, wide) = (
+            DensityGrid::new(&thin, N as u32),
+            DensityGrid::new(&wide, N as u32),
+        );
+        let ratio =
+            depth(&wide, x, Vec3::Y, t0, t1, cone) / (k * depth(&thin, x, Vec3::Y, t0, t1, cone));
+        let mut s = ConeSchedule::default();
+        wide.cone_schedule(x, t0, t1, cone, 1.5, &mut s);
+        let (near, far) = (s.steps[0].2, s.steps.last().unwrap().2);
+        assert!(far > 1.0 && near > far, "{near} {far}");
+        assert!(
+            ratio > 1.01 && ratio < near,
+            "{ratio} (steps {near} to {far})"
+        );
     }
 }

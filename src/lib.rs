@@ -32,6 +32,7 @@ pub mod accel;
 pub mod builtin;
 pub mod coverage;
 pub mod density;
+mod enclosure;
 mod hash;
 pub mod igloo;
 pub mod io;

@@ -3,6 +3,7 @@
 
 use crate::accel::{self, Cluster, Node};
 use crate::density::DensityGrid;
+use crate::enclosure;
 use crate::igloo::Layout;
 use crate::projection::Frame;
 use crate::strands::Strands;
@@ -46,6 +47,8 @@ pub struct Scene {
     /// Per triangle and edge (corner `k` to `k + 1`): the triangle across it, as
     /// `index << 1 | reversed`, or `u32::MAX` (a border, or an edge of more than two).
     triangle_neighbours: Vec<[u32; 3]>,
+    /// Per triangle: the closed mesh it belongs to, or `enclosure::NONE`.
+    triangle_mesh: Vec<u32>,
     triangle_nodes: Vec<Node>,
     density: Option<DensityGrid>,
 }
@@ -110,6 +113,7 @@ impl Scene {
         });
         let triangles: Vec<Triangle> = torder.iter().map(|&i| triangles[i as usize]).collect();
         let triangle_neighbours = adjacency(&triangles);
+        let triangle_mesh = enclosure::closed_meshes(&triangles, &triangle_neighbours);
         Ok(Scene {
             segments,
             segment_strand,
@@ -119,6 +123,7 @@ impl Scene {
             clusters,
             triangles,
             triangle_neighbours,
+            triangle_mesh,
             triangle_nodes,
             density: None,
         })
@@ -184,6 +189,14 @@ impl Scene {
             (surface && n.max_height(p, point.axis) <= 0.0) || n.distance_sq(p) > r_sq
         };
 
+        // A closed mesh the point lies behind (inside, for one wound outward) shows its back.
+        let behind = enclosure::behind(
+            p,
+            &self.triangles,
+            &self.triangle_mesh,
+            &self.triangle_nodes,
+            &mut stack,
+        );
         accel::walk(&self.triangle_nodes, &mut stack, |_, n| {
             if culled(n, opts.max_distance * opts.max_distance) {
                 return false;
@@ -194,6 +207,7 @@ impl Scene {
                     q.triangle(
                         &self.triangles[i],
                         Some((i as u32, &self.triangle_neighbours[i])),
+                        behind != enclosure::NONE && self.triangle_mesh[i] == behind,
                     );
                 }
             }
@@ -448,7 +462,7 @@ fn permute<T: Copy>(v: &mut [T], order: &[u32], done: &mut Vec<bool>) {
 /// points (bit for bit, with -0 taken as 0), and an edge is shared only if exactly two
 /// triangles have it. `reversed` says the neighbour runs the edge the other way (a
 /// consistently wound mesh).
-fn adjacency(triangles: &[Triangle]) -> Vec<[u32; 3]> {
+pub(crate) fn adjacency(triangles: &[Triangle]) -> Vec<[u32; 3]> {
     const NONE: u32 = u32::MAX;
     let key = |v: Vec3| [v.x + 0.0, v.y + 0.0, v.z + 0.0].map(f32::to_bits);
     /// An edge's corner keys (lower first), triangle, edge index, and whether it runs from

@@ -26,9 +26,12 @@
 //!   point touches or is inside a segment's tube.
 //! - A surface point sees only its upper hemisphere: segment parts below the horizon are
 //!   dropped. A strand point sees both hemispheres around its axis.
-//! - Opaque triangles cover faces by the exact solid angle of their overlap; triangles facing away are culled unless two-sided (a closed
-//!   mesh's back faces hide behind its front faces). Strand coverage that lies behind a triangle
-//!   covering part of the same face is not counted.
+//! - Opaque triangles cover faces by the exact solid angle of their overlap; triangles facing
+//!   away are culled unless two-sided (a closed mesh's back faces hide behind its front faces).
+//!   A point behind a closed mesh (inside one wound outward: a root curled back into the head)
+//!   takes that mesh's back faces instead, and so is dark, as a ray tracer finds it
+//!   ([`crate::enclosure`]). Strand coverage that lies behind a triangle covering part of the
+//!   same face is not counted.
 
 use crate::coverage::{walk_segment, EdgeCoverage, Polygon};
 use crate::hash::{hash2, unit_float};
@@ -545,7 +548,9 @@ impl<'a> Query<'a> {
     /// Add an opaque triangle. `mesh` names it within its scene, with its neighbours across
     /// its three edges ([`crate::Scene`]'s adjacency): edges it shares with another triangle of
     /// this query then cancel and are not integrated. Without it every edge is integrated.
-    pub(crate) fn triangle(&mut self, tri: &Triangle, mesh: Option<(u32, &[u32; 3])>) {
+    /// `back`: the point lies behind the closed mesh the triangle belongs to
+    /// ([`crate::enclosure`]), whose back faces then count instead of its front faces.
+    pub(crate) fn triangle(&mut self, tri: &Triangle, mesh: Option<(u32, &[u32; 3])>, back: bool) {
         // Culled in world space first: most triangles of a closed mesh face away.
         let [wa, wb, wc] = tri.v.map(|v| v - self.point.position);
         let n = (wb - wa).cross(wc - wa);
@@ -553,8 +558,9 @@ impl<'a> Query<'a> {
         if !(n.length_squared() > 0.0) {
             return;
         }
-        if !tri.two_sided && n.dot(wa) >= 0.0 {
-            return; // the point sees its back
+        let facing = n.dot(wa);
+        if !tri.two_sided && (if back { facing <= 0.0 } else { facing >= 0.0 }) {
+            return; // the point sees the side that does not count
         }
         let [a, b, c] = [wa, wb, wc].map(|v| self.frame.to_local(v));
         if self.opts.max_distance.is_finite()
@@ -1249,9 +1255,22 @@ pub fn visibility_brute_force(
     }
     segments.iter().try_for_each(Segment::validate)?;
     triangles.iter().try_for_each(Triangle::validate)?;
+    // As a prepared scene does: the closed mesh the point lies behind shows its back.
+    let mesh = if triangles.is_empty() {
+        Vec::new()
+    } else {
+        crate::enclosure::closed_meshes(triangles, &crate::scene::adjacency(triangles))
+    };
+    let all = [crate::accel::Node {
+        min: Vec3::splat(f32::NEG_INFINITY),
+        max: Vec3::splat(f32::INFINITY),
+        first: 0,
+        count: triangles.len() as u32,
+    }];
+    let behind = crate::enclosure::behind(point.position, triangles, &mesh, &all, &mut ws.stack);
     let mut q = Query::new(layout, point, opts, ws);
-    for t in triangles {
-        q.triangle(t, None);
+    for (t, &m) in triangles.iter().zip(&mesh) {
+        q.triangle(t, None, behind != crate::enclosure::NONE && m == behind);
     }
     q.begin_strands();
     for (i, s) in segments.iter().enumerate() {

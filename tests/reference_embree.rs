@@ -27,9 +27,9 @@
 //! too narrow (relative to Embree's) fails the AO bounds of both exact rows and the per-face
 //! bounds, and that the paper's `δV = s / d` model fails the F = 256 bounds at the strengths
 //! that fit each class best (16, 32, 64: swept from 0.5 to 256 in factors of 2, it never
-//! comes within 0.025 at strand points). At the host-default row a 10% wider strand
-//! *improves* the AO (the density far field errs bright by about as much, bias +0.004 to
-//! +0.005), so there only "too narrow" is asserted to fail.
+//! comes within 0.025 at strand points). At the host-default row a 10% wider strand still
+//! improves the ground (the F = 256 faces err bright there, bias +0.0045) but fails at the
+//! head.
 
 #![cfg(feature = "embree")]
 
@@ -262,11 +262,12 @@ const ROWS: [Row; 3] = [
         faces: 256,
         density: true,
         target: [0.01, 0.02],
-        // Measured 0.00519, 0.00492, 0.00516 (bias +0.0051, +0.0042, +0.0050). The ground was
-        // 0.00396 before the cones of a point outside the density grid's box shared one
-        // schedule of steps: the far field's sampling phase moves it by about 0.001 (with the
-        // sample jittered within each step, 0.00533), about the F=256 exact row's own bias.
-        bound: [0.0062, 0.0067, 0.0071],
+        // Measured 0.00478, 0.00367, 0.00389 (bias +0.0047, +0.0016, +0.0033), since the cone
+        // steps count strands of finite width (density::finite_width_factor); before that
+        // 0.00519, 0.00492, 0.00516 (bias +0.0051, +0.0042, +0.0050). The ground is about the
+        // F=256 exact row's own bias; the far field's sampling phase (the steps of a point
+        // outside the grid's box start at the box, for every face) moves it by about 0.001.
+        bound: [0.0065, 0.0051, 0.0054],
     },
 ];
 
@@ -507,15 +508,12 @@ fn wrong_calibration_fails_the_bounds() {
                 "widths x{scale}, {}: mean |err| {:.5} {:.5} {:.5}, bias {:+.5} {:+.5} {:+.5}: fails {failed:?}",
                 row.name, e[0].mean_abs, e[1].mean_abs, e[2].mean_abs, e[0].bias, e[1].bias, e[2].bias
             );
-            // Wider strands offset the density far field's brightening (see the module docs).
-            if !(row.density && scale > 1.0) {
-                assert!(
-                    !failed.is_empty(),
-                    "{}: strand widths x{scale} pass the bounds: {:?}",
-                    row.name,
-                    e.map(|x| x.mean_abs)
-                );
-            }
+            assert!(
+                !failed.is_empty(),
+                "{}: strand widths x{scale} pass the bounds: {:?}",
+                row.name,
+                e.map(|x| x.mean_abs)
+            );
         }
         let e = face_errors(&wrong, &Options::default());
         let failed = face_failures(&e);

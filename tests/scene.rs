@@ -651,3 +651,46 @@ fn far_cornered_triangle_is_culled_by_distance_in_both_paths() {
     assert_eq!((sa.triangles, sb.triangles), (0, 0));
     assert_eq!(a, b);
 }
+
+/// A point inside a closed mesh (a strand point under the scalp) is dark, as a ray tracer
+/// finds it, in the prepared scene and the brute force alike; a strand point just outside
+/// still sees the half of the sphere of directions that the mesh leaves it. Opened (one triangle taken out) or two-sided, the mesh is not
+/// closed, and the inside sees through its back faces as before.
+#[test]
+fn a_point_inside_a_closed_mesh_is_dark() {
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let o = Options::default();
+    let sphere = igloo::builtin::uv_sphere(Vec3::new(0.2, 0.1, -0.3), 1.0, 16);
+    let c = Vec3::new(0.2, 0.1, -0.3);
+    let ao = |tris: &[Triangle], p: ShadingPoint| {
+        let scene = Scene::new(Strands::default(), tris.to_vec()).unwrap();
+        let (mut ws, mut v, mut b) = (Workspace::default(), vec![0.0; 512], vec![0.0; 512]);
+        scene.visibility(&l, p, &o, &mut ws, &mut v).unwrap();
+        visibility_brute_force(&l, p, &[], None, tris, &o, &mut ws, &mut b).unwrap();
+        assert_eq!(v, b, "scene and brute force differ at {:?}", p.position);
+        ambient_occlusion(&l, p, &v)
+    };
+    for p in [
+        ShadingPoint::strand(c + Vec3::new(0.3, 0.5, 0.1), Vec3::X, Some(0)),
+        ShadingPoint::strand(c, Vec3::Y, None),
+        ShadingPoint::surface(c + Vec3::new(0.0, -0.9, 0.0), Vec3::Y),
+    ] {
+        let a = ao(&sphere, p);
+        assert!(a < 1e-4, "{:?}: {a}", p.position);
+    }
+    let outside = ShadingPoint::strand(c + Vec3::new(0.0, 1.05, 0.0), Vec3::X, None);
+    let a = ao(&sphere, outside);
+    assert!(a > 0.4 && a < 0.8, "{a}");
+    let inside = ShadingPoint::strand(c, Vec3::Y, None);
+    let mut open = sphere.clone();
+    open.swap_remove(40);
+    let two_sided: Vec<Triangle> = sphere
+        .iter()
+        .map(|t| Triangle {
+            two_sided: true,
+            ..*t
+        })
+        .collect();
+    assert!(ao(&open, inside) > 0.99);
+    assert!(ao(&two_sided, inside) < 1e-4);
+}

@@ -460,6 +460,8 @@ enum Splat {
 const CONE_STEP: f32 = 1.5;
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 16;
+/// A wide segment's sub-lines lie this many face widths apart.
+const SUBLINE_SPACING: f32 = 0.5;
 
 /// One visibility query in progress: feed it triangles first, then segments and clusters.
 pub(crate) struct Query<'a> {
@@ -786,8 +788,10 @@ impl<'a> Query<'a> {
         } else {
             std::f32::consts::PI
         };
+        // One sub-line per half face of width (a quarter gave the same errors against Embree
+        // to 0.0001, at 10% more instructions per point).
         let sublines = if opts.coverage == CoverageRule::Exact && opts.model == Model::Calibrated {
-            ((width / (0.25 * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
+            ((width / (SUBLINE_SPACING * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
         } else {
             1
         };

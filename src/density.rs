@@ -19,7 +19,7 @@
 
 use crate::math::{outer, Tensor};
 use crate::visibility::Segment;
-use glam::{UVec3, Vec3};
+use glam::{IVec3, UVec3, Vec3};
 
 /// The density pyramid of a set of strands. Every level's densities lie in one array and
 /// every level's tensors in another, so that a cone's steps, which change level as they go,
@@ -307,18 +307,18 @@ impl DensityGrid {
             2.0 * v.y * v.z,
         ];
         let mut tau = 0.0;
-        // A ray from outside the box starts where it enters (rare: shading points lie among
-        // the strands): the steps before are skipped, and the one it enters in is cut.
+        // The steps that begin before `t1`, from the one the ray enters the box in (a ray from
+        // outside: rare, shading points lie among the strands). Only the first can begin
+        // before the box and only the last end past `t1`: each step is clamped to both.
+        let steps = &schedule.steps;
+        let end = steps.partition_point(|&(t, _, _)| t < t1);
         let mut first = 0;
-        let mut cut = None;
-        if schedule.steps.first().is_some_and(|&(t, _, _)| enter > t) {
-            first = schedule
-                .steps
-                .partition_point(|&(t, dt, _)| t + dt <= enter);
-            cut = Some(enter);
+        if steps.first().is_some_and(|&(t, _, _)| enter > t) {
+            first = steps[..end].partition_point(|&(t, dt, _)| t + dt <= enter);
         }
         for run in &schedule.runs {
-            if run.end <= first {
+            let stop = run.end.min(end);
+            if stop <= first {
                 continue;
             }
             let l = self.levels[run.level];
@@ -326,26 +326,22 @@ impl DensityGrid {
             let max = l.dims - UVec3::ONE;
             let sigma = &self.sigma[l.sigma as usize..];
             let tensor = &self.tensor[l.tensor as usize..];
-            for &(t, full, corr) in &schedule.steps[first..run.end] {
-                let (t, full) = match cut.take() {
-                    Some(e) => (e, t + full - e),
-                    None => (t, full),
-                };
-                if !(t < t1) {
-                    return tau;
-                }
-                let dt = if full < t1 - t { full } else { t1 - t };
-                let c = (o + d * (t + 0.5 * dt)).as_uvec3().min(max);
+            for &(t, full, corr) in &steps[first..stop] {
+                // Plain comparisons: `f32::max` and `min` also order NaN, at several times the
+                // instructions.
+                let a = if t > enter { t } else { enter };
+                let b = if t + full < t1 { t + full } else { t1 };
+                let c = voxel_of(o + d * (0.5 * (a + b)), max);
                 let s = sigma[(c.x + c.y * l.sy + c.z * l.sz) as usize];
                 if s != 0.0 {
                     let c = c >> l.shift;
                     let [xx, yy, zz, xy, xz, yz] = tensor[(c.x + c.y * l.ty + c.z * l.tz) as usize];
                     let q = xx * w[0] + yy * w[1] + zz * w[2] + xy * w[3] + xz * w[4] + yz * w[5];
                     let m = 1.0 - q;
-                    tau += s * (if m > 0.0 { m } else { 0.0 }).sqrt() * dt * corr;
+                    tau += s * (if m > 0.0 { m } else { 0.0 }).sqrt() * (b - a) * corr;
                 }
             }
-            first = run.end;
+            first = stop;
         }
         tau
     }
@@ -365,6 +361,26 @@ struct Run {
     level: usize,
     /// One past this run's last step.
     end: usize,
+}
+
+/// The voxel holding level coordinates `p`, clamped to `0..=max`: `floor` by the float's own
+/// rounding (adding 2^23 leaves `round(x - 1/2)` in the low mantissa bits, for `|x| < 2^22`),
+/// which vectorises where `as u32`'s saturating conversion does not. An exact integer may land
+/// in the voxel below it; NaN and coordinates out of range clamp to the grid.
+#[inline]
+fn voxel_of(p: Vec3, max: UVec3) -> UVec3 {
+    const MAGIC: f32 = 8_388_608.0;
+    const MAGIC_BITS: i32 = 0x4b00_0000;
+    let r = p + Vec3::splat(MAGIC - 0.5);
+    let bits = IVec3::new(
+        r.x.to_bits() as i32,
+        r.y.to_bits() as i32,
+        r.z.to_bits() as i32,
+    );
+    (bits - IVec3::splat(MAGIC_BITS))
+        .max(IVec3::ZERO)
+        .as_uvec3()
+        .min(max)
 }
 
 /// How much more optical depth strands of finite width give a face than Beer-Lambert's
@@ -568,5 +584,19 @@ mod tests {
             ratio > 1.01 && ratio < near,
             "{ratio} (steps {near} to {far})"
         );
+    }
+
+    #[test]
+    fn voxel_of_floors_and_clamps() {
+        let max = UVec3::new(9, 9, 300);
+        let v = |x: f32, y: f32, z: f32| voxel_of(Vec3::new(x, y, z), max);
+        assert_eq!(v(0.0, 0.3, 0.999), UVec3::new(0, 0, 0));
+        assert_eq!(v(3.25, 7.75, 299.5), UVec3::new(3, 7, 299));
+        assert_eq!(v(-1e-6, -5.0, f32::NEG_INFINITY), UVec3::ZERO);
+        assert_eq!(v(9.5, 1e9, f32::INFINITY), UVec3::new(9, 9, 300));
+        assert!(v(f32::NAN, 2.0, 2.0).x <= 9);
+        // An exact integer lands in its own voxel or the one below.
+        let c = v(4.0, 4.0, 4.0);
+        assert!(c.x == 4 || c.x == 3, "{c}");
     }
 }

@@ -457,7 +457,10 @@ enum Splat {
     Paper(f32),
 }
 /// Density far field: each step along a face's cone is this many times the cone's width.
-const CONE_STEP: f32 = 1.5;
+/// Longer steps skip voxels, and the noisier depth comes out bright on average (`exp` is
+/// convex): against Embree the host row's head and strand errors were 0.0037 and 0.0039 at
+/// 1.5, 0.0032 and 0.0031 at 1.0, for 10% more instructions per point.
+const CONE_STEP: f32 = 1.0;
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 16;
 /// A wide segment's sub-lines lie this many face widths apart.

@@ -262,12 +262,13 @@ const ROWS: [Row; 3] = [
         faces: 256,
         density: true,
         target: [0.01, 0.02],
-        // Measured 0.00478, 0.00367, 0.00389 (bias +0.0047, +0.0016, +0.0033), since the cone
-        // steps count strands of finite width (density::finite_width_factor); before that
-        // 0.00519, 0.00492, 0.00516 (bias +0.0051, +0.0042, +0.0050). The ground is about the
-        // F=256 exact row's own bias; the far field's sampling phase (the steps of a point
-        // outside the grid's box start at the box, for every face) moves it by about 0.001.
-        bound: [0.0065, 0.0051, 0.0054],
+        // Measured 0.00475, 0.00319, 0.00314 (bias +0.0047, +0.0003, +0.0025): since the cone
+        // steps count strands of finite width (density::finite_width_factor) and are one cone
+        // width long, not 1.5; before both 0.00519, 0.00492, 0.00516 (bias +0.0051, +0.0042,
+        // +0.0050). The ground is about the F=256 exact row's own bias; the far field's
+        // sampling phase (the steps of a point outside the grid's box start at the box, for
+        // every face) moves it by about 0.001.
+        bound: [0.0065, 0.0045, 0.0045],
     },
 ];
 

@@ -461,6 +461,8 @@ enum Splat {
 /// convex): against Embree the host row's head and strand errors were 0.0037 and 0.0039 at
 /// 1.5, 0.0032 and 0.0031 at 1.0, for 10% more instructions per point.
 const CONE_STEP: f32 = 1.0;
+/// Density far field: faces whose visibility the near field leaves below this are not traced.
+const CONE_SKIP: f32 = 1e-3;
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 16;
 /// A wide segment's sub-lines lie this many face widths apart.
@@ -1051,7 +1053,9 @@ impl<'a> Query<'a> {
         for hemi in 0..self.hemispheres() {
             for (i, face) in self.layout.faces().iter().enumerate() {
                 let f = hemi * self.faces + i;
-                if self.ws.vis[f] <= 0.0 {
+                // A face the near field leaves almost dark has little left to lose: at most
+                // CONE_SKIP of its solid angle (a tenth of the cones of the built-in scene).
+                if self.ws.vis[f] < CONE_SKIP {
                     continue;
                 }
                 let mut to = self.opts.max_distance;

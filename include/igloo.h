@@ -155,7 +155,9 @@
 /**
  * Mesh flag: back faces occlude too. Leave it off for closed meshes, whose back faces lie
  * behind their front faces and would count twice; set it for open sheets seen from both
- * sides. (A flag word rather than a `bool`: any bits a C caller leaves there are checked.)
+ * sides. A point inside a closed one-sided mesh (every edge shared by two oppositely wound
+ * triangles) sees its back faces instead, and is dark. (A flag word rather than a `bool`:
+ * any bits a C caller leaves there are checked.)
  */
 #define IGLOO_MESH_TWO_SIDED 1
 

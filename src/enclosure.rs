@@ -27,7 +27,8 @@ const PROBES: [Vec3; 2] = [
 ];
 
 /// Per triangle: the closed mesh it belongs to (an id shared by that mesh's triangles), or
-/// [`NONE`]. `neighbours` is the triangles' adjacency (`index << 1 | reversed` per edge, as
+/// [`NONE`]; empty when no triangle belongs to one (so that a query need not look).
+/// `neighbours` is the triangles' adjacency (`index << 1 | reversed` per edge, as
 /// [`crate::Scene`] keeps it).
 pub(crate) fn closed_meshes(triangles: &[Triangle], neighbours: &[[u32; 3]]) -> Vec<u32> {
     let n = triangles.len();
@@ -60,7 +61,7 @@ pub(crate) fn closed_meshes(triangles: &[Triangle], neighbours: &[[u32; 3]]) -> 
         let r = root(&mut parent, t as u32) as usize;
         closed[r] &= ok;
     }
-    (0..n as u32)
+    let mesh: Vec<u32> = (0..n as u32)
         .map(|t| {
             let r = root(&mut parent, t);
             if closed[r as usize] {
@@ -69,7 +70,11 @@ pub(crate) fn closed_meshes(triangles: &[Triangle], neighbours: &[[u32; 3]]) -> 
                 NONE
             }
         })
-        .collect()
+        .collect();
+    if mesh.iter().all(|&m| m == NONE) {
+        return Vec::new();
+    }
+    mesh
 }
 
 /// The closed mesh whose back `p` sees along both probe rays, or [`NONE`]. `nodes` is a
@@ -81,7 +86,7 @@ pub(crate) fn behind(
     nodes: &[Node],
     stack: &mut Vec<u32>,
 ) -> u32 {
-    if !mesh.iter().any(|&m| m != NONE) {
+    if mesh.is_empty() {
         return NONE;
     }
     // Hits nearer than this are the point's own surface (a surface point sits on it, or just
@@ -209,9 +214,9 @@ mod tests {
             })
             .collect();
         let nb = crate::scene::adjacency(&two_sided);
-        assert!(closed_meshes(&two_sided, &nb).iter().all(|&m| m == NONE));
+        assert!(closed_meshes(&two_sided, &nb).is_empty());
         tris.pop();
         let nb = crate::scene::adjacency(&tris);
-        assert!(closed_meshes(&tris, &nb).iter().all(|&m| m == NONE));
+        assert!(closed_meshes(&tris, &nb).is_empty());
     }
 }

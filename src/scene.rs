@@ -47,7 +47,7 @@ pub struct Scene {
     /// Per triangle and edge (corner `k` to `k + 1`): the triangle across it, as
     /// `index << 1 | reversed`, or `u32::MAX` (a border, or an edge of more than two).
     triangle_neighbours: Vec<[u32; 3]>,
-    /// Per triangle: the closed mesh it belongs to, or `enclosure::NONE`.
+    /// Per triangle: the closed mesh it belongs to, or `enclosure::NONE`; empty if none is.
     triangle_mesh: Vec<u32>,
     triangle_nodes: Vec<Node>,
     density: Option<DensityGrid>,

@@ -1267,11 +1267,7 @@ pub fn visibility_brute_force(
     segments.iter().try_for_each(Segment::validate)?;
     triangles.iter().try_for_each(Triangle::validate)?;
     // As a prepared scene does: the closed mesh the point lies behind shows its back.
-    let mesh = if triangles.is_empty() {
-        Vec::new()
-    } else {
-        crate::enclosure::closed_meshes(triangles, &crate::scene::adjacency(triangles))
-    };
+    let mesh = crate::enclosure::closed_meshes(triangles, &crate::scene::adjacency(triangles));
     let all = [crate::accel::Node {
         min: Vec3::splat(f32::NEG_INFINITY),
         max: Vec3::splat(f32::INFINITY),
@@ -1280,8 +1276,12 @@ pub fn visibility_brute_force(
     }];
     let behind = crate::enclosure::behind(point.position, triangles, &mesh, &all, &mut ws.stack);
     let mut q = Query::new(layout, point, opts, ws);
-    for (t, &m) in triangles.iter().zip(&mesh) {
-        q.triangle(t, None, behind != crate::enclosure::NONE && m == behind);
+    for (i, t) in triangles.iter().enumerate() {
+        q.triangle(
+            t,
+            None,
+            behind != crate::enclosure::NONE && mesh[i] == behind,
+        );
     }
     q.begin_strands();
     for (i, s) in segments.iter().enumerate() {

@@ -61,7 +61,9 @@ pub struct IglooMesh {
 
 /// Mesh flag: back faces occlude too. Leave it off for closed meshes, whose back faces lie
 /// behind their front faces and would count twice; set it for open sheets seen from both
-/// sides. (A flag word rather than a `bool`: any bits a C caller leaves there are checked.)
+/// sides. A point inside a closed one-sided mesh (every edge shared by two oppositely wound
+/// triangles) sees its back faces instead, and is dark. (A flag word rather than a `bool`:
+/// any bits a C caller leaves there are checked.)
 pub const IGLOO_MESH_TWO_SIDED: u32 = 1;
 
 /// A prepared scene: strands and opaque triangles held once, with bounding volume hierarchies

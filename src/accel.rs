@@ -175,6 +175,97 @@ pub struct Cluster {
     pub tensor: [f32; 6],
 }
 
+/// The normals of a node's triangles: all within `angle` of `axis` (as its cosine and sine),
+/// for culling whole nodes that face away from a point. `None` where no cone bounds them (a
+/// two-sided triangle, or normals spread over more than a hemisphere).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NormalCone {
+    /// Unit axis.
+    pub axis: Vec3,
+    /// Cosine of the half-angle.
+    pub cos: f32,
+    /// Sine of the half-angle.
+    pub sin: f32,
+}
+
+impl NormalCone {
+    /// Whether every triangle in `node` (whose normals this cone bounds) shows its back to `p`,
+    /// `n · (v - p) > 0` for its corners `v`: with `u` from `p` to the box's centre and `r`
+    /// its half-diagonal, the least `n · (v - p)` over the cone and the box is at least
+    /// `|u| cos(angle(axis, u) + half-angle) - r`. A small margin keeps triangles that the
+    /// per-triangle test would call edge-on.
+    #[inline]
+    pub fn faces_away(&self, node: &Node, p: Vec3) -> bool {
+        let u = (node.min + node.max) * 0.5 - p;
+        let r = (node.max - node.min).length() * 0.5;
+        self.axis.dot(u) * self.cos - self.axis.cross(u).length() * self.sin
+            > r * (1.0 + 1e-4) + 1e-5 * u.length()
+    }
+}
+
+/// Every node's [`NormalCone`], bottom-up from the triangles' normals (`normal(i)`: the
+/// `i`-th triangle in leaf order, unnormalised, or `None` for a two-sided one). Degenerate
+/// triangles (no normal) are left out: the per-triangle test skips them anyway.
+pub fn normal_cones(
+    nodes: &[Node],
+    normal: impl Fn(usize) -> Option<Vec3>,
+) -> Vec<Option<NormalCone>> {
+    let mut out: Vec<Option<NormalCone>> = vec![None; nodes.len()];
+    // The cone of half-angle `spread` around `axis`, if less than a hemisphere.
+    let around = |axis: Vec3, spread: f32| -> Option<NormalCone> {
+        (spread < std::f32::consts::FRAC_PI_2 && axis.is_finite()).then(|| NormalCone {
+            axis,
+            cos: spread.cos(),
+            sin: spread.sin(),
+        })
+    };
+    // Children always come after their parent, so a reverse sweep is bottom-up.
+    for ni in (0..nodes.len()).rev() {
+        let n = nodes[ni];
+        out[ni] = if n.is_leaf() {
+            let mut units = Vec::with_capacity(n.count as usize);
+            let mut two_sided = false;
+            for i in n.first as usize..(n.first + n.count) as usize {
+                match normal(i) {
+                    None => two_sided = true,
+                    Some(v) if v.length_squared() > 0.0 && v.is_finite() => {
+                        units.push(v.normalize())
+                    }
+                    Some(_) => {}
+                }
+            }
+            let sum: Vec3 = units.iter().sum();
+            if two_sided || !(sum.length_squared() > 0.0) {
+                None
+            } else {
+                let axis = sum.normalize();
+                let spread = units
+                    .iter()
+                    .map(|u| u.dot(axis).clamp(-1.0, 1.0).acos())
+                    .fold(0.0, f32::max);
+                around(axis, spread * 1.0001 + 1e-6)
+            }
+        } else {
+            match (out[n.first as usize], out[n.first as usize + 1]) {
+                (Some(a), Some(b)) => {
+                    let sum = a.axis + b.axis;
+                    if sum.length_squared() > 1e-12 {
+                        let axis = sum.normalize();
+                        let half = |c: NormalCone| c.sin.atan2(c.cos);
+                        let reach =
+                            |c: NormalCone| c.axis.dot(axis).clamp(-1.0, 1.0).acos() + half(c);
+                        around(axis, reach(a).max(reach(b)) * 1.0001 + 1e-6)
+                    } else {
+                        None
+                    }
+                }
+                _ => None,
+            }
+        };
+    }
+    out
+}
+
 /// Compute every node's cluster statistics bottom-up from per-primitive `(midpoint, sigma,
 /// unit direction)`, `prim(i)` for the `i`-th primitive in leaf order.
 pub fn clusters(nodes: &[Node], prim: impl Fn(usize) -> (Vec3, f32, Vec3)) -> Vec<Cluster> {
@@ -215,4 +306,52 @@ pub fn clusters(nodes: &[Node], prim: impl Fn(usize) -> (Vec3, f32, Vec3)) -> Ve
         };
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin::uv_sphere;
+
+    /// Over a sphere's leaves, seen from points inside, on and around it: a leaf said to face
+    /// away has every triangle facing away (`n · (v - p) > 0`), and from outside most of the
+    /// far side is culled in bulk.
+    #[test]
+    fn normal_cones_cull_only_what_faces_away() {
+        let tris = uv_sphere(Vec3::new(0.1, 0.2, -0.3), 1.0, 16);
+        let (nodes, order) = build(tris.len(), |i| {
+            let v = &tris[i].v;
+            (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]))
+        });
+        let tris: Vec<_> = order.iter().map(|&i| tris[i as usize]).collect();
+        let normal = |i: usize| {
+            let [a, b, c] = tris[i].v;
+            Some((b - a).cross(c - a))
+        };
+        let cones = normal_cones(&nodes, normal);
+        let points = [
+            Vec3::new(0.1, 0.2, -0.3),
+            Vec3::new(1.6, 0.2, -0.3),
+            Vec3::new(0.1, 1.25, 0.4),
+            Vec3::new(-3.0, -2.0, 5.0),
+        ];
+        for p in points {
+            let mut culled = 0;
+            for (ni, n) in nodes.iter().enumerate().filter(|(_, n)| n.is_leaf()) {
+                if cones[ni].is_some_and(|c| c.faces_away(n, p)) {
+                    culled += n.count;
+                    for t in &tris[n.first as usize..(n.first + n.count) as usize] {
+                        let [a, b, c] = t.v;
+                        assert!((b - a).cross(c - a).dot(a - p) > 0.0, "{p}: {t:?}");
+                    }
+                }
+            }
+            if p.distance(Vec3::new(0.1, 0.2, -0.3)) > 1.5 {
+                assert!(culled as usize > tris.len() / 4, "{p}: {culled} culled");
+            }
+        }
+        // A two-sided triangle leaves its leaf, and every node above it, without a cone.
+        let cones = normal_cones(&nodes, |i| if i == 0 { None } else { normal(i) });
+        assert!(cones[0].is_none());
+    }
 }

@@ -50,6 +50,9 @@ pub struct Scene {
     /// Per triangle: the closed mesh it belongs to, or `enclosure::NONE`; empty if none is.
     triangle_mesh: Vec<u32>,
     triangle_nodes: Vec<Node>,
+    /// Per triangle node: a cone bounding its triangles' normals, to cull whole nodes that
+    /// face away from the point.
+    triangle_cones: Vec<Option<accel::NormalCone>>,
     density: Option<DensityGrid>,
 }
 
@@ -114,6 +117,10 @@ impl Scene {
         let triangles: Vec<Triangle> = torder.iter().map(|&i| triangles[i as usize]).collect();
         let triangle_neighbours = adjacency(&triangles);
         let triangle_mesh = enclosure::closed_meshes(&triangles, &triangle_neighbours);
+        let triangle_cones = accel::normal_cones(&triangle_nodes, |i| {
+            let [a, b, c] = triangles[i].v;
+            (!triangles[i].two_sided).then(|| (b - a).cross(c - a))
+        });
         Ok(Scene {
             segments,
             segment_strand,
@@ -125,6 +132,7 @@ impl Scene {
             triangle_neighbours,
             triangle_mesh,
             triangle_nodes,
+            triangle_cones,
             density: None,
         })
     }
@@ -197,8 +205,13 @@ impl Scene {
             &self.triangle_nodes,
             &mut stack,
         );
-        accel::walk(&self.triangle_nodes, &mut stack, |_, n| {
-            if culled(n, opts.max_distance * opts.max_distance) {
+        // Whole nodes facing away are culled, as each of their triangles would be (unless the
+        // point is behind a closed mesh, whose back faces then count).
+        let away = |ni: usize, n: &Node| {
+            behind == enclosure::NONE && self.triangle_cones[ni].is_some_and(|c| c.faces_away(n, p))
+        };
+        accel::walk(&self.triangle_nodes, &mut stack, |ni, n| {
+            if culled(n, opts.max_distance * opts.max_distance) || away(ni, n) {
                 return false;
             }
             if n.is_leaf() {

@@ -175,8 +175,8 @@ pub struct Cluster {
     pub tensor: [f32; 6],
 }
 
-/// The normals of a node's triangles: all within `angle` of `axis` (as its cosine and sine),
-/// for culling whole nodes that face away from a point. `None` where no cone bounds them (a
+/// The normals of a node's triangles: all within a half-angle (kept as its cosine and sine)
+/// of `axis`, for culling whole nodes that face away from a point. `None` where no cone bounds them (a
 /// two-sided triangle, or normals spread over more than a hemisphere).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NormalCone {
@@ -313,9 +313,9 @@ mod tests {
     use super::*;
     use crate::builtin::uv_sphere;
 
-    /// Over a sphere's leaves, seen from points inside, on and around it: a leaf said to face
-    /// away has every triangle facing away (`n · (v - p) > 0`), and from outside most of the
-    /// far side is culled in bulk.
+    /// Over a sphere's leaves, seen from a point inside it and from points around it: a leaf
+    /// said to face away has every triangle facing away (`n · (v - p) > 0`), and from far
+    /// outside over a quarter of the sphere is culled in bulk.
     #[test]
     fn normal_cones_cull_only_what_faces_away() {
         let tris = uv_sphere(Vec3::new(0.1, 0.2, -0.3), 1.0, 16);

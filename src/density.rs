@@ -19,7 +19,7 @@
 
 use crate::math::{outer, Tensor};
 use crate::visibility::Segment;
-use glam::{IVec3, UVec3, Vec3};
+use glam::{UVec3, Vec3, Vec4};
 
 /// The density pyramid of a set of strands. Every level's densities lie in one array and
 /// every level's tensors in another, so that a cone's steps, which change level as they go,
@@ -49,11 +49,11 @@ struct LevelIndex {
     sy: u32,
     sz: u32,
     /// The tensors read at this level: level 0 borrows level 1's, at coordinates halved
-    /// (`shift` 1).
+    /// (`tensor_scale` 1/2).
     tensor: u32,
     ty: u32,
     tz: u32,
-    shift: u32,
+    tensor_scale: f32,
 }
 
 /// Most voxels along the longest side of level 0.
@@ -94,7 +94,7 @@ impl DensityGrid {
                 tensor: at_tensor,
                 ty: d.x,
                 tz: d.x * d.y,
-                shift: 0,
+                tensor_scale: 1.0,
             });
             at += n;
             if i > 0 {
@@ -111,8 +111,8 @@ impl DensityGrid {
             levels[0].tensor,
             levels[0].ty,
             levels[0].tz,
-            levels[0].shift,
-        ) = (one.tensor, one.ty, one.tz, 1);
+            levels[0].tensor_scale,
+        ) = (one.tensor, one.ty, one.tz, 0.5);
         let mut sigma = vec![0.0f32; at as usize];
         let mut tensor = vec![[0.0f32; 6]; at_tensor as usize];
         // Level 0 keeps no tensor, so the directions are summed straight into level 1's
@@ -285,36 +285,73 @@ impl DensityGrid {
     /// Optical depth `∫ σ(x + t v, v) dt` along unit direction `v` from `x`, from the start of
     /// `schedule` to `t1`, through the schedule's steps (the cone it was made for), each
     /// sampling the voxel at its middle and scaled by its finite-width factor. A schedule
-    /// that ends before `t1` ends the integral.
+    /// that ends before `t1` ends the integral. One lane of [`DensityGrid::optical_depths`].
     pub fn optical_depth(&self, x: Vec3, v: Vec3, t1: f32, schedule: &ConeSchedule) -> f32 {
-        // Clip to the grid's box first. Inside it every level's voxel coordinates are in range
-        // (each level covers at least level 0's box), up to rounding, which the clamp absorbs.
+        let mut t = [0.0; LANES];
+        t[0] = t1;
+        self.optical_depths(x, [v; LANES], t, schedule)[0]
+    }
+
+    /// [`DensityGrid::optical_depth`] along `LANES` directions from the same point at once,
+    /// each to its own `t1`: the faces of one shading point share the schedule, so each step
+    /// is taken for four of them in SIMD lanes, and each lane's result is bit for bit what it
+    /// would be alone (a step outside a lane's range adds exactly zero to it). A lane with
+    /// `t1 <= 0` is padding: it adds nothing and costs nothing more.
+    pub fn optical_depths(
+        &self,
+        x: Vec3,
+        v: [Vec3; LANES],
+        t1: [f32; LANES],
+        schedule: &ConeSchedule,
+    ) -> [f32; LANES] {
+        // Clip each lane to the grid's box first. Inside it every level's voxel coordinates
+        // are in range (each level covers at least level 0's box), up to rounding, which the
+        // clamp absorbs.
         let (lo, hi) = self.bounds();
-        let inv = v.recip();
-        let (a, b) = ((lo - x) * inv, (hi - x) * inv);
-        let enter = a.min(b).max_element();
-        let t1 = t1.min(a.max(b).min_element());
-        // Level-0 voxel coordinates along the ray, and the direction's weights for the tensor's
-        // quadratic form `vᵀ T v` (xx, yy, zz, 2xy, 2xz, 2yz).
+        let (mut enter, mut exit) = ([0.0; LANES], [0.0; LANES]);
+        // Level-0 voxel coordinates along each ray, and each direction's weights for the
+        // tensor's quadratic form `vᵀ T v` (xx, yy, zz, 2xy, 2xz, 2yz), lane by lane.
         let v0 = self.voxel;
-        let (g0, gv) = ((x - self.origin) / v0, v / v0);
-        let w = [
-            v.x * v.x,
-            v.y * v.y,
-            v.z * v.z,
-            2.0 * v.x * v.y,
-            2.0 * v.x * v.z,
-            2.0 * v.y * v.z,
-        ];
-        let mut tau = 0.0;
-        // The steps that begin before `t1`, from the one the ray enters the box in (a ray from
-        // outside: rare, shading points lie among the strands). Only the first can begin
-        // before the box and only the last end past `t1`: each step is clamped to both.
+        let g0 = (x - self.origin) / v0;
+        let (mut gx, mut gy, mut gz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        let mut w = [[0.0; LANES]; 6];
+        for (i, v) in v.iter().enumerate() {
+            let inv = v.recip();
+            let (a, b) = ((lo - x) * inv, (hi - x) * inv);
+            enter[i] = a.min(b).max_element();
+            exit[i] = t1[i].min(a.max(b).min_element());
+            let gv = *v / v0;
+            (gx[i], gy[i], gz[i]) = (gv.x, gv.y, gv.z);
+            let q = [
+                v.x * v.x,
+                v.y * v.y,
+                v.z * v.z,
+                2.0 * v.x * v.y,
+                2.0 * v.x * v.z,
+                2.0 * v.y * v.z,
+            ];
+            for (w, q) in w.iter_mut().zip(q) {
+                w[i] = q;
+            }
+        }
+        let (enter, exit) = (Vec4::from_array(enter), Vec4::from_array(exit));
+        let (gx, gy, gz) = (
+            Vec4::from_array(gx),
+            Vec4::from_array(gy),
+            Vec4::from_array(gz),
+        );
+        let w = w.map(Vec4::from_array);
+        let mut tau = Vec4::ZERO;
+        // The steps that begin before the farthest `t1`, from the one the nearest ray enters
+        // the box in (a ray from outside: rare, shading points lie among the strands). Every
+        // step is clamped to each lane's range, so only a lane's first can begin before its
+        // box and only its last end past its `t1`; steps outside the range add zero.
         let steps = &schedule.steps;
-        let end = steps.partition_point(|&(t, _, _)| t < t1);
+        let end = steps.partition_point(|&(t, _, _)| t < exit.max_element());
+        let near = enter.min_element();
         let mut first = 0;
-        if steps.first().is_some_and(|&(t, _, _)| enter > t) {
-            first = steps[..end].partition_point(|&(t, dt, _)| t + dt <= enter);
+        if steps.first().is_some_and(|&(t, _, _)| near > t) {
+            first = steps[..end].partition_point(|&(t, dt, _)| t + dt <= near);
         }
         for run in &schedule.runs {
             let stop = run.end.min(end);
@@ -322,30 +359,61 @@ impl DensityGrid {
                 continue;
             }
             let l = self.levels[run.level];
-            let (o, d) = (g0 * l.scale, gv * l.scale);
-            let max = l.dims - UVec3::ONE;
+            let o = g0 * l.scale;
+            let (dx, dy, dz) = (gx * l.scale, gy * l.scale, gz * l.scale);
+            let max = (l.dims - UVec3::ONE).as_vec3();
             let sigma = &self.sigma[l.sigma as usize..];
             let tensor = &self.tensor[l.tensor as usize..];
             for &(t, full, corr) in &steps[first..stop] {
-                // Plain comparisons: `f32::max` and `min` also order NaN, at several times the
-                // instructions.
-                let a = if t > enter { t } else { enter };
-                let b = if t + full < t1 { t + full } else { t1 };
-                let c = voxel_of(o + d * (0.5 * (a + b)), max);
-                let s = sigma[(c.x + c.y * l.sy + c.z * l.sz) as usize];
-                if s != 0.0 {
-                    let c = c >> l.shift;
-                    let [xx, yy, zz, xy, xz, yz] = tensor[(c.x + c.y * l.ty + c.z * l.tz) as usize];
-                    let q = xx * w[0] + yy * w[1] + zz * w[2] + xy * w[3] + xz * w[4] + yz * w[5];
-                    let m = 1.0 - q;
-                    tau += s * (if m > 0.0 { m } else { 0.0 }).sqrt() * (b - a) * corr;
+                let a = enter.max(Vec4::splat(t));
+                let b = exit.min(Vec4::splat(t + full)).max(a);
+                let mid = 0.5 * (a + b);
+                let cx = voxel_of(o.x + dx * mid, max.x);
+                let cy = voxel_of(o.y + dy * mid, max.y);
+                let cz = voxel_of(o.z + dz * mid, max.z);
+                let at = flat_index(cx, cy, cz, l.sy, l.sz);
+                let mut s = [0.0; LANES];
+                for i in 0..LANES {
+                    s[i] = sigma[at[i] as usize];
                 }
+                let s = Vec4::from_array(s);
+                if s == Vec4::ZERO {
+                    continue;
+                }
+                // The tensors' voxel, `c` scaled to their level and floored (a quarter
+                // voxel up, so that no coordinate sits on a tie).
+                let (ts, up) = (Vec4::splat(l.tensor_scale), Vec4::splat(0.25));
+                let at = flat_index(
+                    floor(cx * ts + up),
+                    floor(cy * ts + up),
+                    floor(cz * ts + up),
+                    l.ty,
+                    l.tz,
+                );
+                let mut k = [[0.0; LANES]; 6];
+                for i in 0..LANES {
+                    let t = &tensor[at[i] as usize];
+                    for j in 0..6 {
+                        k[j][i] = t[j];
+                    }
+                }
+                let k = k.map(Vec4::from_array);
+                let q = k[0] * w[0]
+                    + k[1] * w[1]
+                    + k[2] * w[2]
+                    + k[3] * w[3]
+                    + k[4] * w[4]
+                    + k[5] * w[5];
+                tau += s * (Vec4::ONE - q).max(Vec4::ZERO).sqrt() * (b - a) * corr;
             }
             first = stop;
         }
-        tau
+        tau.to_array()
     }
 }
+
+/// Faces traced together by [`DensityGrid::optical_depths`].
+pub const LANES: usize = 4;
 
 /// The steps of one cone ([`DensityGrid::cone_schedule`]), shared by every face of a shading
 /// point: `(start, length, finite-width factor)` per step, grouped in runs that sample one
@@ -363,24 +431,38 @@ struct Run {
     end: usize,
 }
 
-/// The voxel holding level coordinates `p`, clamped to `0..=max`: `floor` by the float's own
-/// rounding (adding 2^23 leaves `round(x - 1/2)` in the low mantissa bits, for `|x| < 2^22`),
-/// which vectorises where `as u32`'s saturating conversion does not. An exact integer may land
-/// in the voxel below it; NaN and coordinates out of range clamp to the grid.
+const MAGIC: f32 = 8_388_608.0;
+const MAGIC_BITS: u32 = 0x4b00_0000;
+
+/// `floor` in four lanes by the float's own rounding: adding 2^23 - 1/2 leaves
+/// `round(x - 1/2)` in the low mantissa bits, for `|x| < 2^22`, which vectorises where `floor`
+/// does not (SSE2 has no rounding instruction). An exact integer may land on the one below.
 #[inline]
-fn voxel_of(p: Vec3, max: UVec3) -> UVec3 {
-    const MAGIC: f32 = 8_388_608.0;
-    const MAGIC_BITS: i32 = 0x4b00_0000;
-    let r = p + Vec3::splat(MAGIC - 0.5);
-    let bits = IVec3::new(
-        r.x.to_bits() as i32,
-        r.y.to_bits() as i32,
-        r.z.to_bits() as i32,
-    );
-    (bits - IVec3::splat(MAGIC_BITS))
-        .max(IVec3::ZERO)
-        .as_uvec3()
-        .min(max)
+fn floor(p: Vec4) -> Vec4 {
+    // Exact: the sum lies in [2^23, 2^24) wherever `|p| < 2^22`.
+    (p + Vec4::splat(MAGIC - 0.5)) - Vec4::splat(MAGIC)
+}
+
+/// The voxel holding level coordinates `p` along one axis, in four lanes, as an integral
+/// float clamped to `0..=max` (NaN to 0).
+#[inline]
+fn voxel_of(p: Vec4, max: f32) -> Vec4 {
+    // `max` first, so that NaN (which `max` turns into its other operand) lands at 0.
+    floor(p).max(Vec4::ZERO).min(Vec4::splat(max))
+}
+
+/// The flat indices `x + y sy + z sz` of four voxels given by integral, non-negative float
+/// coordinates with `x + y sy < 2^23` and `z < 2^23`: the first part in floats (exact
+/// there), read out of the mantissa as an integer, the second in integers.
+#[inline]
+fn flat_index(x: Vec4, y: Vec4, z: Vec4, sy: u32, sz: u32) -> [u32; LANES] {
+    let xy = (x + y * sy as f32 + Vec4::splat(MAGIC)).to_array();
+    let z = (z + Vec4::splat(MAGIC)).to_array();
+    let mut at = [0; LANES];
+    for i in 0..LANES {
+        at[i] = (xy[i].to_bits() - MAGIC_BITS) + (z[i].to_bits() - MAGIC_BITS) * sz;
+    }
+    at
 }
 
 /// How much more optical depth strands of finite width give a face than Beer-Lambert's
@@ -588,15 +670,71 @@ mod tests {
 
     #[test]
     fn voxel_of_floors_and_clamps() {
-        let max = UVec3::new(9, 9, 300);
-        let v = |x: f32, y: f32, z: f32| voxel_of(Vec3::new(x, y, z), max);
-        assert_eq!(v(0.0, 0.3, 0.999), UVec3::new(0, 0, 0));
-        assert_eq!(v(3.25, 7.75, 299.5), UVec3::new(3, 7, 299));
-        assert_eq!(v(-1e-6, -5.0, f32::NEG_INFINITY), UVec3::ZERO);
-        assert_eq!(v(9.5, 1e9, f32::INFINITY), UVec3::new(9, 9, 300));
-        assert!(v(f32::NAN, 2.0, 2.0).x <= 9);
+        let v = |p: [f32; 4], max: f32| voxel_of(Vec4::from_array(p), max).to_array();
+        assert_eq!(v([0.0, 0.3, 0.999, 3.25], 9.0), [0.0, 0.0, 0.0, 3.0]);
+        assert_eq!(
+            v([7.75, 299.5, 299.99, 1.5], 300.0),
+            [7.0, 299.0, 299.0, 1.0]
+        );
+        let out = [-1e-6, -5.0, f32::NEG_INFINITY, f32::NAN];
+        assert_eq!(v(out, 9.0), [0.0; 4]);
+        assert_eq!(v([9.5, 1e9, f32::INFINITY, 10.0], 9.0), [9.0; 4]);
         // An exact integer lands in its own voxel or the one below.
-        let c = v(4.0, 4.0, 4.0);
-        assert!(c.x == 4 || c.x == 3, "{c}");
+        let c = v([4.0; 4], 9.0)[0];
+        assert!(c == 4.0 || c == 3.0, "{c}");
+    }
+
+    /// Flat indices are exact up to the largest grid (`MAX_RESOLUTION` + 2 a side).
+    #[test]
+    fn flat_index_is_exact_on_the_largest_grid() {
+        let n = MAX_RESOLUTION + 2;
+        let (sy, sz) = (n, n * n);
+        let c = [
+            [0, 0, 0],
+            [n - 1, n - 1, n - 1],
+            [1, n - 2, 7],
+            [n - 1, 0, n - 2],
+        ];
+        let lane = |k: usize| Vec4::from_array(c.map(|c| c[k] as f32));
+        let got = flat_index(lane(0), lane(1), lane(2), sy, sz);
+        for (c, got) in c.iter().zip(got) {
+            assert_eq!(got, c[0] + c[1] * sy + c[2] * sz, "{c:?}");
+        }
+    }
+
+    /// Each lane of `optical_depths` is bit for bit the same direction traced alone, whatever
+    /// the other lanes' directions and ranges (padding included).
+    #[test]
+    fn lanes_do_not_interact() {
+        let (segs, _) = slab();
+        let grid = DensityGrid::new(&segs, N as u32);
+        let x = Vec3::new(0.45, 0.3, 0.55);
+        let mut s = ConeSchedule::default();
+        grid.cone_schedule(x, 0.02, grid.max_extent_from(x), 0.05, 1.0, &mut s);
+        let mut h = 1u32;
+        let mut next = || {
+            h = crate::hash::hash2(h, 7);
+            crate::hash::unit_float(h)
+        };
+        for _ in 0..200 {
+            let v: [Vec3; LANES] = std::array::from_fn(|_| {
+                let (z, phi) = (2.0 * next() - 1.0, std::f32::consts::TAU * next());
+                let r = (1.0 - z * z).max(0.0).sqrt();
+                Vec3::new(r * phi.cos(), r * phi.sin(), z)
+            });
+            let t1: [f32; LANES] = std::array::from_fn(|_| match (next() * 4.0) as u32 {
+                0 => 0.0,
+                1 => f32::INFINITY,
+                _ => 1.5 * next(),
+            });
+            let together = grid.optical_depths(x, v, t1, &s);
+            for i in 0..LANES {
+                let alone = grid.optical_depth(x, v[i], t1[i], &s);
+                assert_eq!(together[i].to_bits(), alone.to_bits(), "{:?} {:?}", v, t1);
+                if t1[i] <= 0.0 {
+                    assert_eq!(alone, 0.0);
+                }
+            }
+        }
     }
 }

@@ -34,6 +34,7 @@
 //!   same face is not counted.
 
 use crate::coverage::{walk_segment, EdgeCoverage, Polygon};
+use crate::density::LANES;
 use crate::hash::{hash2, unit_float};
 use crate::igloo::Layout;
 use crate::projection::{clip_above, flip, project, Frame};
@@ -1050,6 +1051,9 @@ impl<'a> Query<'a> {
         let reach = self.opts.max_distance.min(grid.max_extent_from(x));
         let mut schedule = std::mem::take(&mut self.ws.cone);
         grid.cone_schedule(x, from, reach, self.face_angle, CONE_STEP, &mut schedule);
+        // Faces are traced `LANES` at a time (see `optical_depths`); a last group short of
+        // that is padded with lanes that add nothing.
+        let mut lanes = Lanes::default();
         for hemi in 0..self.hemispheres() {
             for (i, face) in self.layout.faces().iter().enumerate() {
                 let f = hemi * self.faces + i;
@@ -1064,9 +1068,15 @@ impl<'a> Query<'a> {
                     to = to.min(self.occluder_distance(f, m));
                 }
                 let v = self.frame.to_world(face.direction, hemi);
-                self.ws.tau[f] += grid.optical_depth(x, v, to, &schedule);
+                lanes.push(f, v, to);
                 self.stats.cones += 1;
+                if lanes.n == LANES {
+                    lanes.trace(grid, x, &schedule, &mut self.ws.tau);
+                }
             }
+        }
+        if lanes.n > 0 {
+            lanes.trace(grid, x, &schedule, &mut self.ws.tau);
         }
         self.ws.cone = schedule;
     }
@@ -1090,6 +1100,41 @@ impl<'a> Query<'a> {
             *o = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
         }
         self.stats
+    }
+}
+
+/// Faces waiting to be traced together through the density grid.
+#[derive(Default)]
+struct Lanes {
+    face: [usize; LANES],
+    dir: [Vec3; LANES],
+    to: [f32; LANES],
+    n: usize,
+}
+
+impl Lanes {
+    fn push(&mut self, face: usize, dir: Vec3, to: f32) {
+        (self.face[self.n], self.dir[self.n], self.to[self.n]) = (face, dir, to);
+        self.n += 1;
+    }
+
+    /// Trace the faces held (padding the lanes past `n` with copies of the first that stop at
+    /// 0) and add their optical depths to `tau`.
+    fn trace(
+        &mut self,
+        grid: &crate::density::DensityGrid,
+        x: Vec3,
+        schedule: &crate::density::ConeSchedule,
+        tau: &mut [f32],
+    ) {
+        for i in self.n..LANES {
+            (self.dir[i], self.to[i]) = (self.dir[0], 0.0);
+        }
+        let depth = grid.optical_depths(x, self.dir, self.to, schedule);
+        for (&f, d) in self.face.iter().zip(depth).take(self.n) {
+            tau[f] += d;
+        }
+        self.n = 0;
     }
 }
 

@@ -20,6 +20,7 @@
 //! (area lights) and as the test's independent reference.
 
 use crate::igloo::Layout;
+use crate::math::wrap;
 use glam::Vec2;
 
 /// Walk the tangent-plane segment `p`-`q` through the layout and call
@@ -99,7 +100,7 @@ fn ring_piece(
         crate::math::floor_f32_i64(ua),
         crate::math::floor_f32_i64(ub),
     );
-    let face = |j: i64| (r.first_face as i64 + j.rem_euclid(k)) as usize;
+    let face = |j: i64| (r.first_face as i64 + wrap(j, k)) as usize;
     if ja == jb {
         visit(face(ja), a, b);
         return;
@@ -111,7 +112,7 @@ fn ring_piece(
     while j != jb {
         // Boundary between sector j and j + step.
         let boundary = if step > 0 { j + 1 } else { j };
-        let dir = layout.sector_boundary(ring, boundary.rem_euclid(k) as usize);
+        let dir = layout.sector_boundary(ring, wrap(boundary, k) as usize);
         let denom = dir.perp_dot(n0);
         let tc = if denom.abs() > 1e-30 {
             (-dir.perp_dot(v0) / denom).clamp(tcur, t1)
@@ -400,7 +401,7 @@ impl Polygon {
             let ja = crate::math::floor_i64((lo as f64 - r.phi0) / sector);
             let jb = crate::math::floor_i64((hi as f64 - r.phi0) / sector);
             for j in ja..=jb.min(ja + k - 1) {
-                visit((r.first_face as i64 + j.rem_euclid(k)) as usize);
+                visit((r.first_face as i64 + wrap(j, k)) as usize);
             }
         }
     }
@@ -620,7 +621,7 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
             let omega = sector_integral(poly, &cuts[i0..i1], r_in, r_out, s0, s1, &mut cache);
             if omega > 0.0 {
                 visit(
-                    (r.first_face as i64 + j.rem_euclid(r.faces as i64)) as usize,
+                    (r.first_face as i64 + wrap(j, r.faces as i64)) as usize,
                     omega as f32,
                 );
             }
@@ -827,7 +828,7 @@ impl EdgeCoverage {
         let sector = ring.sector_angle();
         let (ua, ub) = ((a - ring.phi0) / sector, (b - ring.phi0) / sector);
         let (ja, jb) = (crate::math::floor_i64(ua), crate::math::floor_i64(ub));
-        let face = |j: i64| first + j.rem_euclid(k) as usize;
+        let face = |j: i64| first + wrap(j, k) as usize;
         if ja >= jb {
             self.acc[face(ja)] += value * (b - a);
             return;
@@ -835,7 +836,7 @@ impl EdgeCoverage {
         self.acc[face(ja)] += value * sector * ((ja + 1) as f64 - ua);
         self.acc[face(jb)] += value * sector * (ub - jb as f64);
         // Whole sectors ja + 1 ..= jb - 1, wrapped: +value at the first, -value after the last.
-        let (mut start, mut count) = ((ja + 1).rem_euclid(k), jb - ja - 1);
+        let (mut start, mut count) = (wrap(ja + 1, k), jb - ja - 1);
         while count > 0 {
             let run = count.min(k - start);
             self.diff[first + start as usize] += value;
@@ -879,7 +880,7 @@ impl EdgeCoverage {
         loop {
             let x1 = (ring.phi0 + (j + 1) as f64 * sector - alpha).min(b);
             let f1 = anti(x1);
-            self.acc[first + j.rem_euclid(faces) as usize] += sign * (f1 - f0);
+            self.acc[first + wrap(j, faces) as usize] += sign * (f1 - f0);
             if x1 >= b {
                 break;
             }

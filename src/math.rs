@@ -59,6 +59,22 @@ pub fn floor_f32_i64(x: f32) -> i64 {
     }
 }
 
+/// `j.rem_euclid(k)` for `k > 0`, without the division where `j` is within one turn of
+/// `0..k` (a sector index found from an angle nearly always is; a 64-bit `idiv` costs tens of
+/// cycles).
+#[inline]
+pub fn wrap(j: i64, k: i64) -> i64 {
+    if (0..k).contains(&j) {
+        j
+    } else if (-k..0).contains(&j) {
+        j + k
+    } else if (k..2 * k).contains(&j) {
+        j - k
+    } else {
+        j.rem_euclid(k)
+    }
+}
+
 /// A symmetric 3x3 direction tensor `d dᵀ` (or a weighted mean of them) as xx, yy, zz, xy, xz,
 /// yz: the far fields keep one per cluster or voxel to know how segments are oriented.
 pub type Tensor = [f32; 6];
@@ -119,6 +135,17 @@ pub fn ln_gamma(x: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn wrap_is_rem_euclid() {
+        for k in [1i64, 2, 7, 64] {
+            for j in -3 * k - 2..3 * k + 2 {
+                assert_eq!(super::wrap(j, k), j.rem_euclid(k), "{j} mod {k}");
+            }
+        }
+        assert_eq!(super::wrap(i64::MIN, 5), i64::MIN.rem_euclid(5));
+        assert_eq!(super::wrap(i64::MAX, 5), i64::MAX.rem_euclid(5));
+    }
+
     #[test]
     fn fast_atan2_is_accurate() {
         let mut worst = 0.0f64;

@@ -168,7 +168,8 @@ impl Polygon {
         // A point strictly inside: the mean of the projected corners.
         let inside = glam::DVec2::new(inside.x, inside.y) / n as f64;
         for i in 0..n {
-            let (a, b) = (corners[i].as_dvec3(), corners[(i + 1) % n].as_dvec3());
+            let j = if i + 1 == n { 0 } else { i + 1 };
+            let (a, b) = (corners[i].as_dvec3(), corners[j].as_dvec3());
             let m = a.cross(b);
             let (mut normal, mut c) = (glam::DVec2::new(m.x, m.y), -m.z);
             if normal.dot(inside) > c {

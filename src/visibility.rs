@@ -526,7 +526,7 @@ impl<'a> Query<'a> {
     }
 
     fn solid_angle(&self, face: usize) -> f32 {
-        self.layout.faces()[face % self.faces].solid_angle
+        self.layout.faces()[split_face(face, self.faces).1].solid_angle
     }
 
     /// Local coordinates of a world point, relative to the shading point.
@@ -663,7 +663,7 @@ impl<'a> Query<'a> {
                     layout,
                     hemi,
                     c.corners[e],
-                    c.corners[(e + 1) % c.count],
+                    c.corners[if e + 1 == c.count { 0 } else { e + 1 }],
                     sign,
                 );
             }
@@ -672,7 +672,7 @@ impl<'a> Query<'a> {
         let per = self.faces;
         let tri_cov = &mut self.ws.tri_cov;
         cov.finish(layout, &mut |f, omega| {
-            let t = omega / faces[f % per].solid_angle as f64;
+            let t = omega / faces[split_face(f, per).1].solid_angle as f64;
             // Rounding leaves a face the outline misses, or fills, a few ulps off 0 or 1.
             tri_cov[f] = if t < COVER_SNAP {
                 0.0
@@ -691,7 +691,8 @@ impl<'a> Query<'a> {
         ws.partial_rings.resize(rings.len() * hemispheres, false);
         for (f, &t) in ws.tri_cov.iter().enumerate() {
             if t > 0.0 && t < 1.0 {
-                ws.partial_rings[(f / per) * rings.len() + layout.ring_of_face(f % per)] = true;
+                let (hemi, face) = split_face(f, per);
+                ws.partial_rings[hemi * rings.len() + layout.ring_of_face(face)] = true;
             }
         }
         for (idx, o) in ws.outlines.iter().enumerate() {
@@ -1100,6 +1101,18 @@ impl<'a> Query<'a> {
             *o = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
         }
         self.stats
+    }
+}
+
+/// The hemisphere and the face within it of index `f` (`per` faces a hemisphere, at most two
+/// hemispheres), without the integer division of `f / per` and `f % per`.
+#[inline]
+fn split_face(f: usize, per: usize) -> (usize, usize) {
+    debug_assert!(f < 2 * per);
+    if f >= per {
+        (1, f - per)
+    } else {
+        (0, f)
     }
 }
 

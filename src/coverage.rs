@@ -369,8 +369,9 @@ impl Polygon {
             return;
         }
         // The azimuth range from the fast arctangent, widened by its error bound (1e-6 rad)
-        // and then some: a bound, not an integration limit.
-        const PAD: f32 = 1e-5;
+        // and single precision's in the sectors (below 1e-5 rad), and then some: a bound, not
+        // an integration limit.
+        const PAD: f32 = 1e-4;
         let corners = self.corners();
         let (lo, hi) = if self.contains(Vec2::ZERO) {
             (0.0, TAU)
@@ -388,19 +389,14 @@ impl Polygon {
             }
             (reference + lo - PAD, reference + hi + PAD)
         };
-        for (r, _) in layout.rings()[ring_lo..=ring_hi]
-            .iter()
-            .zip(&rings[ring_lo..=ring_hi])
-            .filter(|(_, &marked)| marked)
-        {
+        for ring in (ring_lo..=ring_hi).filter(|&i| rings[i]) {
+            let r = &layout.rings()[ring];
             if r.faces == 1 {
                 visit(r.first_face as usize);
                 continue;
             }
             let k = r.faces as i64;
-            let sector = r.sector_angle();
-            let ja = crate::math::floor_i64((lo as f64 - r.phi0) / sector);
-            let jb = crate::math::floor_i64((hi as f64 - r.phi0) / sector);
+            let (ja, jb) = layout.sector_span(ring, lo, hi);
             for j in ja..=jb.min(ja + k - 1) {
                 visit((r.first_face as i64 + wrap(j, k)) as usize);
             }

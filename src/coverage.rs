@@ -823,7 +823,8 @@ impl EdgeCoverage {
         }
         let k = ring.faces as i64;
         let sector = ring.sector_angle();
-        let (ua, ub) = ((a - ring.phi0) / sector, (b - ring.phi0) / sector);
+        let inv = ring.sectors_per_radian();
+        let (ua, ub) = ((a - ring.phi0) * inv, (b - ring.phi0) * inv);
         let (ja, jb) = (crate::math::floor_i64(ua), crate::math::floor_i64(ub));
         let face = |j: i64| first + wrap(j, k) as usize;
         if ja >= jb {
@@ -872,7 +873,7 @@ impl EdgeCoverage {
         }
         let faces = ring.faces as i64;
         let sector = ring.sector_angle();
-        let mut j = crate::math::floor_i64((alpha + a - ring.phi0) / sector);
+        let mut j = crate::math::floor_i64((alpha + a - ring.phi0) * ring.sectors_per_radian());
         let mut f0 = anti(a);
         loop {
             let x1 = (ring.phi0 + (j + 1) as f64 * sector - alpha).min(b);

@@ -52,6 +52,9 @@ pub struct Ring {
     /// `phi0` and `k_n / 2 pi` in single precision, for the per-piece sector lookups.
     phi0_f32: f32,
     inv_sector_f32: f32,
+    /// `2 pi / k_n` and its reciprocal, kept: the per-edge integrals divide by it otherwise.
+    sector: f64,
+    inv_sector: f64,
 }
 
 impl Ring {
@@ -61,7 +64,11 @@ impl Ring {
     }
     /// Azimuthal width of a sector, `2 pi / k_n`.
     pub fn sector_angle(&self) -> f64 {
-        TAU / self.faces as f64
+        self.sector
+    }
+    /// Sectors per radian, `k_n / 2 pi`.
+    pub fn sectors_per_radian(&self) -> f64 {
+        self.inv_sector
     }
 }
 
@@ -304,6 +311,8 @@ impl Layout {
                 phi0,
                 phi0_f32: phi0 as f32,
                 inv_sector_f32: (k as f64 / TAU) as f32,
+                sector: TAU / k as f64,
+                inv_sector: k as f64 / TAU,
             });
             first += k;
             cos_in = c;

@@ -1,6 +1,8 @@
 //! A fixed, single-threaded visibility workload for instruction counts: the built-in scene
 //! (10,000 strands x 32 segments on a sphere over a ground), `N` shading points taken the
-//! visibility bench's way (every fifth on the sphere, the rest at segment midpoints), the
+//! visibility bench's way (every fifth on the sphere, the rest at segment midpoints; or, with
+//! `ground`, on the ground plane within three ball radii of the ball, where the render host's
+//! ground points see the whole sphere), the
 //! render host's defaults (density grid beyond 0.1, at most 64 near segments). It prints the
 //! time per point, what each point examined, and a checksum of every face's visibility, which
 //! stays the same as long as the results do.
@@ -8,12 +10,13 @@
 //! ```text
 //! cargo build --release --example profile_points
 //! valgrind --tool=callgrind --toggle-collect='igloo::scene::Scene::visibility*' \
-//!     target/release/examples/profile_points [N [F [all|strand|surface]]]
+//!     target/release/examples/profile_points [N [F [all|strand|surface|ground]]]
 //! ```
 //!
 //! (defaults: 200 points, F = 256, all). callgrind then counts the instructions inside
 //! `Scene::visibility` alone, not the scene's preparation.
 
+use glam::Vec3;
 use igloo::{
     BuiltinParams, BuiltinScene, Layout, LayoutParams, Options, Scene, Segment, ShadingPoint,
     Workspace,
@@ -25,21 +28,35 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let parse = |i: usize, default: u32| args.get(i).map_or(Ok(default), |s| s.parse::<u32>());
     let (Ok(n), Ok(faces)) = (parse(0, 200), parse(1, 256)) else {
-        eprintln!("usage: profile_points [N [F [all|strand|surface]]]");
+        eprintln!("usage: profile_points [N [F [all|strand|surface|ground]]]");
         return ExitCode::FAILURE;
     };
     let mode = args.get(2).map_or("all", String::as_str);
-    if !matches!(mode, "all" | "strand" | "surface") {
-        eprintln!("profile_points: the third argument is all, strand or surface, not `{mode}`");
+    if !matches!(mode, "all" | "strand" | "surface" | "ground") {
+        eprintln!(
+            "profile_points: the third argument is all, strand, surface or ground, not `{mode}`"
+        );
         return ExitCode::FAILURE;
     }
-    let built = BuiltinScene::new(&BuiltinParams::default());
+    let params = BuiltinParams::default();
+    let built = BuiltinScene::new(&params);
     let segs: Vec<(u32, Segment)> = built.strands.segments().collect();
     let scene = Scene::new(built.strands.clone(), built.triangles.clone())
         .expect("the built-in scene is valid")
         .with_density(128);
+    let ground = |i: usize| {
+        // A sunflower over the disc of three ball radii around the ball's foot.
+        let (h, y) = (&params.hair, params.ground.unwrap_or(0.0));
+        let r = 3.0 * h.radius * ((i as f32 + 0.5) / n as f32).sqrt();
+        let a = 2.399_963 * i as f32;
+        let p = Vec3::new(h.center.x + r * a.cos(), y + 1e-4, h.center.z + r * a.sin());
+        ShadingPoint::surface(p, Vec3::Y)
+    };
     let points: Vec<ShadingPoint> = (0..n as usize)
         .filter_map(|i| {
+            if mode == "ground" {
+                return Some(ground(i));
+            }
             let (strand, seg) = segs[(i * 7919 + 13) % segs.len()];
             if i % 5 == 4 {
                 let normal = seg.p0.normalize();

@@ -722,34 +722,30 @@ impl EdgeCoverage {
         };
         let base = hemi * layout.face_count();
         let radii = layout.ring_radii();
-        let mut r_in = 0.0;
-        // acos(d / r_in) for the ring's inner circle, carried from the previous ring's outer
-        // one; -1 where the line does not reach inside the circle.
-        let mut h_in = -1.0;
-        for (i, ring) in layout.rings().iter().enumerate() {
-            let r_out = radii[i];
-            let h_out = if r_out.is_infinite() {
+        // acos(d / r) for a circle the line reaches inside of; -1 where it does not.
+        let h = |r: f64| {
+            if r.is_infinite() {
                 FRAC_PI_2
-            } else if d < r_out {
-                (d / r_out).acos()
+            } else if d < r {
+                (d / r).acos()
             } else {
                 -1.0
-            };
-            let (r_lo, h_lo) = (
-                std::mem::replace(&mut r_in, r_out),
-                std::mem::replace(&mut h_in, h_out),
-            );
+            }
+        };
+        for (i, ring) in layout.rings().iter().enumerate() {
+            let (r_lo, r_out) = (if i == 0 { 0.0 } else { radii[i - 1] }, radii[i]);
             if r_lo >= r_max {
-                continue; // the edge runs inside this ring's inner circle
+                break; // the edge runs inside this ring's inner circle, and every one after
             }
             let g_in = 1.0 - ring.cos_inner;
             let c = (1.0 - ring.cos_outer) - g_in;
             let dirty = hemi * layout.rings().len() + i;
-            if r_out <= r_min || h_out < 0.0 {
+            if r_out <= r_min || d >= r_out {
                 // Beyond the outer circle all along.
                 self.constant(base, ring, dirty, alpha + x_lo, alpha + x_hi, sign * c);
                 continue;
             }
+            let (h_lo, h_out) = (if i == 0 { -1.0 } else { h(r_lo) }, h(r_out));
             // Beyond the outer circle where |x| > h_out; in the annulus where h_lo <= |x| <= h_out.
             self.constant(
                 base,

@@ -855,14 +855,8 @@ impl<'a> Query<'a> {
                 let q = glam::DVec3::new(q.x as f64, q.y as f64, 1.0);
                 q.dot(dir64) / q.length()
             };
-            // Pieces come end to start along the segment: each one's start is the last one's
-            // end, whose sin ψ is kept.
-            let mut last = (Vec2::NAN, 0.0);
             walk_segment(layout, pa, pb, &mut |face, x, y| {
-                let sx = if x == last.0 { last.1 } else { sin_psi(x) };
-                let sy = sin_psi(y);
-                last = (y, sy);
-                let omega = width * (sy - sx).abs() as f32;
+                let omega = width * (sin_psi(y) - sin_psi(x)).abs() as f32;
                 total += omega;
                 let f = base + face;
                 // Faces the triangles block need nothing more. (The triangles' coverage, not the

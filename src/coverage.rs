@@ -303,8 +303,8 @@ impl Polygon {
         let ring = layout.ring_at(corners[0].length_squared());
         if corners[1..]
             .iter()
-            .any(|c| layout.ring_at(c.length_squared()) != ring)
-            || layout.ring_at(self.distance_sq_lower_bound()) != ring
+            .any(|c| !layout.in_ring(ring, c.length_squared()))
+            || !layout.in_ring(ring, self.distance_sq_lower_bound())
         {
             return None;
         }

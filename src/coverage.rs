@@ -298,16 +298,20 @@ impl Polygon {
     /// distant triangle): all corners in the face, and no edge dipping inside the ring's inner
     /// circle. Its covered solid angle is then its own, in closed form.
     pub fn single_face(&self, layout: &Layout) -> Option<(usize, f64)> {
-        let corners = self.corners();
-        // The rings first (a table lookup each), the azimuths only if they agree.
-        let ring = layout.ring_at(corners[0].length_squared());
-        if corners[1..]
-            .iter()
-            .any(|c| !layout.in_ring(ring, c.length_squared()))
-            || !layout.in_ring(ring, self.distance_sq_lower_bound())
-        {
+        self.single_face_in(layout, self.ring_range(layout))
+    }
+
+    /// [`Polygon::single_face`] given the polygon's [`Polygon::ring_range`].
+    pub(crate) fn single_face_in(
+        &self,
+        layout: &Layout,
+        (ring, ring_hi): (usize, usize),
+    ) -> Option<(usize, f64)> {
+        // The rings first, the azimuths only if they agree.
+        if ring != ring_hi {
             return None;
         }
+        let corners = self.corners();
         let face_of = |c: &Vec2| layout.face_in_ring(ring, crate::math::atan2(c.y, c.x));
         let face0 = face_of(&corners[0]);
         let inside = corners[1..].iter().all(|c| face_of(c) == face0);
@@ -347,7 +351,7 @@ impl Polygon {
 
     /// The rings the polygon may reach: from the ring of its distance lower bound to the ring of
     /// its farthest corner.
-    fn ring_range(&self, layout: &Layout) -> (usize, usize) {
+    pub(crate) fn ring_range(&self, layout: &Layout) -> (usize, usize) {
         let r_max_sq = self
             .corners()
             .iter()
@@ -362,9 +366,15 @@ impl Polygon {
     /// Call `visit(face)` for every face of the polygon's bounds in polar coordinates (its ring
     /// range times its azimuth range) in the rings `rings` marks: a superset of the faces it
     /// covers there, found without integrating anything.
-    pub fn faces_in_bounds(&self, layout: &Layout, rings: &[bool], visit: &mut impl FnMut(usize)) {
+    /// `range` is the polygon's [`Polygon::ring_range`].
+    pub(crate) fn faces_in_bounds(
+        &self,
+        layout: &Layout,
+        (ring_lo, ring_hi): (usize, usize),
+        rings: &[bool],
+        visit: &mut impl FnMut(usize),
+    ) {
         use std::f32::consts::{PI, TAU};
-        let (ring_lo, ring_hi) = self.ring_range(layout);
         if !rings[ring_lo..=ring_hi].contains(&true) {
             return;
         }

@@ -447,13 +447,6 @@ impl Layout {
         &self.radius_outer
     }
 
-    /// Whether [`Layout::ring_at`]`(r_sq)` is `ring`, by two comparisons (for finite `r_sq`).
-    #[inline]
-    pub fn in_ring(&self, ring: usize, r_sq: f32) -> bool {
-        (ring == 0 || self.radii_sq[ring - 1] <= r_sq)
-            && (ring == self.radii_sq.len() || r_sq < self.radii_sq[ring])
-    }
-
     /// §2.2: the ring containing a tangent-plane point at squared distance `r_sq` from the
     /// origin (the number of boundary circles strictly inside it).
     #[inline]

@@ -356,6 +356,8 @@ struct Outline {
     ccw: bool,
     /// The face it lies inside, with its solid angle, if it lies inside one.
     single_face: Option<(usize, f64)>,
+    /// The rings it may reach ([`Polygon::ring_range`]).
+    rings: (usize, usize),
     /// Per edge: `neighbour << 1 | reversed`, or `NONE`.
     neighbours: [u32; 3],
 }
@@ -598,11 +600,13 @@ impl<'a> Query<'a> {
             // Counter-clockwise on the tangent plane when the triple product is positive (the
             // clip keeps the orientation; front faces of a closed mesh all turn one way).
             let ccw = a.as_dvec3().dot(b.as_dvec3().cross(c.as_dvec3())) > 0.0;
+            let rings = poly.ring_range(self.layout);
             self.ws.outlines.push(Outline {
                 clipped,
                 hemi: hemi as u8,
                 ccw,
-                single_face: poly.single_face(self.layout),
+                single_face: poly.single_face_in(self.layout, rings),
+                rings,
                 neighbours,
             });
             if id != NONE {
@@ -715,7 +719,7 @@ impl<'a> Query<'a> {
             };
             ws.projected[idx]
                 .poly
-                .faces_in_bounds(layout, partial, &mut link);
+                .faces_in_bounds(layout, o.rings, partial, &mut link);
         }
         for (v, &t) in ws.vis.iter_mut().zip(&ws.tri_cov) {
             *v = (1.0 - t).max(0.0);

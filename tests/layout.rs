@@ -172,33 +172,3 @@ fn tangent_plane_lookup_matches_spherical_angles() {
         assert_eq!(mismatches, 0, "F={f} ({near_boundary} near boundaries)");
     }
 }
-
-/// `in_ring` agrees with `ring_at` everywhere, on the boundary circles themselves included.
-#[test]
-fn in_ring_agrees_with_ring_at() {
-    for f in [1u32, 16, 256, 1024] {
-        let l = exact(f);
-        let rings = l.rings().len();
-        let mut samples: Vec<f32> = (0..20_000)
-            .map(|i| (i as f32 * 0.37).sin().abs() * 10f32.powf((i % 9) as f32 - 4.0))
-            .collect();
-        samples.extend(l.radii_sq().iter().flat_map(|&r| {
-            [
-                r,
-                f32::from_bits(r.to_bits() - 1),
-                f32::from_bits(r.to_bits() + 1),
-            ]
-        }));
-        samples.extend([0.0, 1e29, 1e31]);
-        for r_sq in samples {
-            let at = l.ring_at(r_sq);
-            for ring in 0..rings {
-                assert_eq!(
-                    l.in_ring(ring, r_sq),
-                    ring == at,
-                    "F = {f}, ring {ring}, r² = {r_sq}: ring_at says {at}"
-                );
-            }
-        }
-    }
-}

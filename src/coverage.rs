@@ -365,8 +365,8 @@ impl Polygon {
 
     /// Call `visit(face)` for every face of the polygon's bounds in polar coordinates (its ring
     /// range times its azimuth range) in the rings `rings` marks: a superset of the faces it
-    /// covers there, found without integrating anything.
-    /// `range` is the polygon's [`Polygon::ring_range`].
+    /// covers there, found without integrating anything. `(ring_lo, ring_hi)` is the polygon's
+    /// [`Polygon::ring_range`].
     pub(crate) fn faces_in_bounds(
         &self,
         layout: &Layout,

@@ -14,7 +14,7 @@
 //! point a strand covers a fair part of a face (a `0.012` strand fills three quarters of an
 //! `F = 256` face at distance `0.1`), and what it leaves is `1 - α f`, as the near field
 //! counts it, not `exp(-α f)`: each step's depth is scaled to match (see
-//! [`finite_width_factor`]; with the strands' mean opacity and width). Without it the far
+//! `finite_width_factor`; with the strands' mean opacity and width). Without it the far
 //! field was too bright against Embree by 0.001 to 0.003 AO.
 
 use crate::math::{outer, Tensor};
@@ -216,7 +216,7 @@ impl DensityGrid {
     /// the grid's box begins, if farther) out to `t_max`: each step is
     /// `step` times the cone's width there (at least half a level-0 voxel) and samples the
     /// level whose voxels are about that wide, so that a voxel already averages the density
-    /// over the cone's cross-section. Each step also carries [`finite_width_factor`] for the
+    /// over the cone's cross-section. Each step also carries `finite_width_factor` for the
     /// strands' mean opacity and width against the cone's width there. The steps depend on
     /// the distance alone, not on the direction, so one schedule serves every face of a
     /// shading point.

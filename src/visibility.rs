@@ -30,7 +30,7 @@
 //!   away are culled unless two-sided (a closed mesh's back faces hide behind its front faces).
 //!   A point behind a closed mesh (inside one wound outward: a root curled back into the head)
 //!   takes that mesh's back faces instead, and so is dark, as a ray tracer finds it
-//!   ([`crate::enclosure`]). Strand coverage that lies behind a triangle covering part of the
+//!   (`enclosure`). Strand coverage that lies behind a triangle covering part of the
 //!   same face is not counted.
 
 use crate::coverage::{walk_segment, EdgeCoverage, Polygon};

@@ -362,56 +362,6 @@ impl Polygon {
             layout.ring_at(r_max_sq),
         )
     }
-
-    /// Call `visit(face)` for every face of the polygon's bounds in polar coordinates (its ring
-    /// range times its azimuth range) in the rings `rings` marks: a superset of the faces it
-    /// covers there, found without integrating anything. `(ring_lo, ring_hi)` is the polygon's
-    /// [`Polygon::ring_range`].
-    pub(crate) fn faces_in_bounds(
-        &self,
-        layout: &Layout,
-        (ring_lo, ring_hi): (usize, usize),
-        rings: &[bool],
-        visit: &mut impl FnMut(usize),
-    ) {
-        use std::f32::consts::{PI, TAU};
-        if !rings[ring_lo..=ring_hi].contains(&true) {
-            return;
-        }
-        // The azimuth range from the fast arctangent, widened by its error bound (1e-6 rad)
-        // and single precision's in the sectors (below 1e-5 rad), and then some: a bound, not
-        // an integration limit.
-        const PAD: f32 = 1e-4;
-        let corners = self.corners();
-        let (lo, hi) = if self.contains(Vec2::ZERO) {
-            (0.0, TAU)
-        } else {
-            let reference = crate::math::atan2(corners[0].y, corners[0].x);
-            let (mut lo, mut hi) = (0.0f32, 0.0f32);
-            for c in &corners[1..] {
-                let mut a = crate::math::atan2(c.y, c.x) - reference;
-                if a > PI {
-                    a -= TAU;
-                } else if a < -PI {
-                    a += TAU;
-                }
-                (lo, hi) = (lo.min(a), hi.max(a));
-            }
-            (reference + lo - PAD, reference + hi + PAD)
-        };
-        for ring in (ring_lo..=ring_hi).filter(|&i| rings[i]) {
-            let r = &layout.rings()[ring];
-            if r.faces == 1 {
-                visit(r.first_face as usize);
-                continue;
-            }
-            let k = r.faces as i64;
-            let (ja, jb) = layout.sector_span(ring, lo, hi);
-            for j in ja..=jb.min(ja + k - 1) {
-                visit((r.first_face as i64 + wrap(j, k)) as usize);
-            }
-        }
-    }
 }
 
 /// `1 - cos θ` for the polar angle of tangent-plane radius `r`.

@@ -487,15 +487,6 @@ impl Layout {
         }
     }
 
-    /// The sectors of `ring` holding azimuths `lo` and `hi` (radians, any turn), unwrapped:
-    /// `floor((φ - φ0) / sector)` in single precision, good to about 1e-5 rad for
-    /// `|φ| < 4π`.
-    pub fn sector_span(&self, ring: usize, lo: f32, hi: f32) -> (i64, i64) {
-        let r = &self.rings[ring];
-        let u = |phi: f32| crate::math::floor_f32_i64((phi - r.phi0_f32) * r.inv_sector_f32);
-        (u(lo), u(hi))
-    }
-
     /// The face at a tangent-plane point (§2.2).
     pub fn face_at_plane(&self, x: f32, y: f32) -> usize {
         let ring = self.ring_at(x * x + y * y);

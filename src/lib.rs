@@ -38,6 +38,7 @@ pub mod igloo;
 pub mod io;
 pub mod lighting;
 mod math;
+mod occluders;
 pub mod projection;
 pub mod scene;
 pub mod shading;

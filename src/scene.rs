@@ -5,6 +5,7 @@ use crate::accel::{self, Cluster, Node};
 use crate::density::DensityGrid;
 use crate::enclosure;
 use crate::igloo::Layout;
+use crate::occluders::Occluders;
 use crate::projection::Frame;
 use crate::strands::Strands;
 use crate::visibility::{
@@ -186,7 +187,6 @@ impl Scene {
         };
         let mut stack = std::mem::take(&mut ws.stack);
         let mut near = std::mem::take(&mut ws.near);
-        let mut q = Query::new(layout, point, opts, ws);
         let p = point.position;
         let surface = point.kind == PointKind::Surface;
         // Triangles count out to the AO radius; segments only to where the density takes over.
@@ -205,6 +205,14 @@ impl Scene {
             &self.triangle_nodes,
             &mut stack,
         );
+        let occluders = Occluders {
+            triangles: &self.triangles,
+            nodes: &self.triangle_nodes,
+            mesh: &self.triangle_mesh,
+            behind,
+            max_distance: opts.max_distance,
+        };
+        let mut q = Query::new(layout, point, opts, occluders, ws);
         // Whole nodes facing away are culled, as each of their triangles would be (unless the
         // point is behind a closed mesh, whose back faces then count).
         let away = |ni: usize, n: &Node| {

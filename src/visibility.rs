@@ -37,6 +37,7 @@ use crate::coverage::{walk_segment, EdgeCoverage, Polygon};
 use crate::density::LANES;
 use crate::hash::{hash2, unit_float};
 use crate::igloo::Layout;
+use crate::occluders::{ray_triangle, Occluders};
 use crate::projection::{clip_above, flip, project, Frame};
 use crate::Error;
 use glam::{DVec3, Vec2, Vec3};
@@ -297,28 +298,6 @@ pub struct Stats {
     pub cones: u32,
 }
 
-/// A triangle as projected at the current point, kept for the strands-behind test.
-#[derive(Clone, Copy, Debug)]
-struct Projected {
-    poly: Polygon,
-    /// Plane `n · x = c` in the hemisphere's local coordinates.
-    normal: Vec3,
-    offset: f32,
-}
-
-impl Projected {
-    /// The local depth `z` of this triangle seen at tangent-plane point `m`, if `m` falls on it.
-    #[inline]
-    fn depth_at(&self, m: Vec2) -> Option<f32> {
-        if !self.poly.contains(m) {
-            return None;
-        }
-        let denom = self.normal.dot(Vec3::new(m.x, m.y, 1.0));
-        let z = self.offset / denom;
-        (denom != 0.0 && z > 0.0).then_some(z)
-    }
-}
-
 /// Reusable per-thread buffers for visibility queries; make one per thread and reuse it, so a
 /// query allocates nothing once the buffers have grown.
 #[derive(Default, Debug, Clone)]
@@ -328,18 +307,15 @@ pub struct Workspace {
     touched: Vec<u32>,
     tri_cov: Vec<f32>,
     tau: Vec<f32>,
-    head: Vec<u32>,
-    links: Vec<(u32, u32)>,
-    projected: Vec<Projected>,
-    /// Per projected triangle: what its outline integration needs.
-    outlines: Vec<Outline>,
+    /// The triangles this query counts.
+    counted: Vec<Counted>,
     edge_cov: EdgeCoverage,
-    /// Per scene triangle id seen by this query: its outline in each hemisphere (for the
-    /// shared-edge test).
+    /// Per scene triangle id this query counts: its index in `counted` (for the shared-edge
+    /// test).
     mesh_slot: IdMap,
-    /// Per hemisphere and ring: whether the triangles cover some face there in part.
-    partial_rings: Vec<bool>,
     pub(crate) stack: Vec<u32>,
+    /// The ray casts' stack (the walks' may be in use).
+    ray_stack: Vec<(u32, f32)>,
     /// [`Options::near_segments`]: the nearest segments so far, as (squared distance's bits,
     /// order found, segment), farthest on top.
     pub(crate) near: std::collections::BinaryHeap<(u32, u32, u32)>,
@@ -347,28 +323,24 @@ pub struct Workspace {
     cone: crate::density::ConeSchedule,
 }
 
-/// A projected triangle's clipped outline, orientation and neighbours.
+/// A triangle the query counts, in the point's local frame.
 #[derive(Clone, Copy, Debug)]
-struct Outline {
-    clipped: Clipped,
-    hemi: u8,
-    /// Its corners run counter-clockwise on the tangent plane.
+struct Counted {
+    corners: [Vec3; 3],
+    /// Its corners run counter-clockwise on the tangent plane (in either hemisphere: the flip
+    /// between them is a half turn, which keeps orientations).
     ccw: bool,
-    /// The face it lies inside, with its solid angle, if it lies inside one.
-    single_face: Option<(usize, f64)>,
-    /// The rings it may reach ([`Polygon::ring_range`]).
-    rings: (usize, usize),
     /// Per edge: `neighbour << 1 | reversed`, or `NONE`.
     neighbours: [u32; 3],
 }
 
-/// A small map from triangle ids to their outlines in each hemisphere, for one query: open
-/// addressing over a power-of-two table that grows with the triangles the query sees (a table
-/// indexed by id would grow with the scene, per thread).
+/// A small map from triangle ids to their index among the counted triangles, for one query:
+/// open addressing over a power-of-two table that grows with the triangles the query sees (a
+/// table indexed by id would grow with the scene, per thread).
 #[derive(Clone, Debug, Default)]
 struct IdMap {
     keys: Vec<u32>,
-    values: Vec<[u32; 2]>,
+    values: Vec<u32>,
     len: usize,
 }
 
@@ -383,10 +355,10 @@ impl IdMap {
         (id.wrapping_mul(0x9e37_79b1) >> (32 - bits)) as usize
     }
 
-    /// The entry of `id` (ids are never `NONE`), made `[NONE; 2]` if new.
-    fn entry(&mut self, id: u32) -> &mut [u32; 2] {
+    /// The entry of `id` (ids are never `NONE`), made `NONE` if new.
+    fn entry(&mut self, id: u32) -> &mut u32 {
         if 2 * (self.len + 1) > self.keys.len() {
-            let old: Vec<(u32, [u32; 2])> = self
+            let old: Vec<(u32, u32)> = self
                 .keys
                 .iter()
                 .zip(&self.values)
@@ -395,7 +367,7 @@ impl IdMap {
                 .collect();
             let size = (2 * self.keys.len()).max(64);
             self.keys = vec![NONE; size];
-            self.values = vec![[NONE; 2]; size];
+            self.values = vec![NONE; size];
             self.len = 0;
             for (k, v) in old {
                 *self.entry(k) = v;
@@ -406,7 +378,7 @@ impl IdMap {
         while self.keys[i] != id {
             if self.keys[i] == NONE {
                 self.keys[i] = id;
-                self.values[i] = [NONE; 2];
+                self.values[i] = NONE;
                 self.len += 1;
                 break;
             }
@@ -415,7 +387,7 @@ impl IdMap {
         &mut self.values[i]
     }
 
-    fn get(&self, id: u32) -> Option<&[u32; 2]> {
+    fn get(&self, id: u32) -> Option<u32> {
         if self.keys.is_empty() {
             return None;
         }
@@ -423,7 +395,7 @@ impl IdMap {
         let mut i = self.slot(id);
         loop {
             match self.keys[i] {
-                k if k == id => return Some(&self.values[i]),
+                k if k == id => return Some(self.values[i]),
                 NONE => return None,
                 _ => i = (i + 1) & mask,
             }
@@ -466,6 +438,11 @@ enum Splat {
 const CONE_STEP: f32 = 1.0;
 /// Density far field: faces whose visibility the near field leaves below this are not traced.
 const CONE_SKIP: f32 = 1e-3;
+/// Rays for the strands-behind test and the cones' ends test up to this many counted
+/// triangles one by one, more through the hierarchy (callgrind over the mixed bench points:
+/// 102.98 M instructions at 8 or 16, 102.70 M at 32, 104.08 M at 64, 104.88 M always through
+/// the hierarchy).
+const DIRECT_RAYS: usize = 32;
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 16;
 /// A wide segment's sub-lines lie this many face widths apart.
@@ -477,6 +454,7 @@ pub(crate) struct Query<'a> {
     opts: &'a Options,
     point: ShadingPoint,
     pub(crate) frame: Frame,
+    occluders: Occluders<'a>,
     ws: &'a mut Workspace,
     faces: usize,
     /// Angular size of a face (square root of its solid angle), in radians.
@@ -492,6 +470,7 @@ impl<'a> Query<'a> {
         layout: &'a Layout,
         point: ShadingPoint,
         opts: &'a Options,
+        occluders: Occluders<'a>,
         ws: &'a mut Workspace,
     ) -> Self {
         let faces = layout.face_count();
@@ -501,11 +480,7 @@ impl<'a> Query<'a> {
             buf.clear();
             buf.resize(n, 0.0);
         }
-        ws.head.clear();
-        ws.head.resize(n, NONE);
-        ws.links.clear();
-        ws.projected.clear();
-        ws.outlines.clear();
+        ws.counted.clear();
         ws.mesh_slot.clear();
         ws.touched.clear();
         Query {
@@ -513,6 +488,7 @@ impl<'a> Query<'a> {
             opts,
             point,
             frame,
+            occluders,
             ws,
             faces,
             face_angle: (std::f32::consts::TAU / faces as f32).sqrt(),
@@ -572,7 +548,6 @@ impl<'a> Query<'a> {
         if !tri.two_sided && (if back { facing <= 0.0 } else { facing >= 0.0 }) {
             return; // the point sees the side that does not count
         }
-        let [a, b, c] = [wa, wb, wc].map(|v| self.frame.to_local(v));
         if self.opts.max_distance.is_finite()
             && !(triangle_distance(wa, wb, wc) <= self.opts.max_distance)
         {
@@ -580,96 +555,73 @@ impl<'a> Query<'a> {
         }
         self.stats.triangles += 1;
         let (id, neighbours) = mesh.map_or((NONE, [NONE; 3]), |(id, nb)| (id, *nb));
-        for hemi in 0..self.hemispheres() {
-            let (a, b, c) = if hemi == 0 {
-                (a, b, c)
-            } else {
-                (flip(a), flip(b), flip(c))
-            };
-            let clipped = clip_above_triangle([a, b, c]);
-            let Some(poly) = Polygon::from_local(&clipped.corners[..clipped.count]) else {
-                continue;
-            };
-            let nn = (b - a).cross(c - a);
-            let idx = self.ws.projected.len() as u32;
-            self.ws.projected.push(Projected {
-                poly,
-                normal: nn,
-                offset: nn.dot(a),
-            });
-            // Counter-clockwise on the tangent plane when the triple product is positive (the
-            // clip keeps the orientation; front faces of a closed mesh all turn one way).
-            let ccw = a.as_dvec3().dot(b.as_dvec3().cross(c.as_dvec3())) > 0.0;
-            let rings = poly.ring_range(self.layout);
-            self.ws.outlines.push(Outline {
-                clipped,
-                hemi: hemi as u8,
-                ccw,
-                single_face: poly.single_face_in(self.layout, rings),
-                rings,
-                neighbours,
-            });
-            if id != NONE {
-                self.ws.mesh_slot.entry(id)[hemi] = idx;
-            }
+        if id != NONE {
+            *self.ws.mesh_slot.entry(id) = self.ws.counted.len() as u32;
         }
+        self.ws.counted.push(Counted {
+            corners: [wa, wb, wc].map(|v| self.frame.to_local(v)),
+            // `facing` is the triple product `a · (b × c)` of the corners seen from the point,
+            // which a rotation keeps: positive exactly when they run counter-clockwise.
+            ccw: facing > 0.0,
+            neighbours,
+        });
     }
 
-    /// Whether edge `k` of outline `i` cancels against the same edge of a neighbouring
-    /// triangle of this query: both integrate their edges (neither lies inside one face) in
-    /// the same hemisphere and traverse the edge in opposite directions on the tangent plane.
-    fn cancels(&self, i: usize, k: usize) -> bool {
-        let o = &self.ws.outlines[i];
-        let nb = o.neighbours[k];
-        if nb == NONE || o.single_face.is_some() {
+    /// Whether edge `k` of counted triangle `t` cancels against the same edge of a
+    /// neighbouring triangle this query counts: both traverse it in opposite directions on the
+    /// tangent plane. Both clip the edge at the horizon alike, so it cancels in every
+    /// hemisphere. The test is symmetric, so each of the two skips the edge or neither does.
+    fn cancels(&self, t: &Counted, k: usize) -> bool {
+        let nb = t.neighbours[k];
+        if nb == NONE {
             return false;
         }
         let (other, reversed) = (nb >> 1, nb & 1 == 1);
-        let Some(idx) = self.ws.mesh_slot.get(other) else {
+        let Some(j) = self.ws.mesh_slot.get(other) else {
             return false;
         };
-        let j = idx[o.hemi as usize];
-        if j == NONE {
-            return false;
-        }
-        let u = &self.ws.outlines[j as usize];
         // The edge runs the opposite way in the neighbour's corner order exactly when the
         // mesh's winding is consistent across it; turned once more by each one's orientation.
-        u.single_face.is_none() && (u.ccw == o.ccw) == reversed
+        (self.ws.counted[j as usize].ccw == t.ccw) == reversed
     }
 
-    /// Close the triangle pass: integrate the triangles' outlines (each edge that does not
-    /// cancel), link each face the triangles cover in part to the triangles that may cover it
-    /// (for the strands-behind test), and start each face with the visibility they leave it.
+    /// Close the triangle pass: integrate the outline of the counted triangles (each edge that
+    /// does not cancel, clipped at the horizon in each hemisphere, and the horizon cuts) and
+    /// start each face with the visibility they leave it.
     pub(crate) fn begin_strands(&mut self) {
-        if self.ws.outlines.is_empty() {
+        if self.ws.counted.is_empty() {
             self.ws.vis.fill(1.0);
             return;
         }
         let layout = self.layout;
         let mut cov = std::mem::take(&mut self.ws.edge_cov);
         cov.reset(layout, self.hemispheres());
-        for i in 0..self.ws.outlines.len() {
-            let o = self.ws.outlines[i];
-            let hemi = o.hemi as usize;
-            if let Some((face, omega)) = o.single_face {
-                cov.add(layout, hemi, face, omega);
+        for i in 0..self.ws.counted.len() {
+            let t = self.ws.counted[i];
+            let sign = if t.ccw { 1.0 } else { -1.0 };
+            let skip: [bool; 3] = std::array::from_fn(|k| self.cancels(&t, k));
+            // Inside the outline (every edge cancels) and well clear of the horizon: nothing
+            // to integrate, as the clip would find (twice its margin, so rounding cannot
+            // matter).
+            let clear = |v: Vec3| v.z > 0.0 && v.z * v.z > 4e-10 * v.length_squared();
+            if skip == [true; 3] && t.corners.iter().all(|&v| clear(v)) {
                 continue;
             }
-            let c = &o.clipped;
-            let sign = if o.ccw { 1.0 } else { -1.0 };
-            for e in 0..c.count {
-                let k = c.edge_of[e] as usize;
-                if k != CLIP_EDGE as usize && self.cancels(i, k) {
-                    continue;
+            for hemi in 0..self.hemispheres() {
+                let corners = if hemi == 0 {
+                    t.corners
+                } else {
+                    t.corners.map(flip)
+                };
+                let c = clip_above_triangle(corners);
+                for e in 0..c.count {
+                    let k = c.edge_of[e];
+                    if k != CLIP_EDGE && skip[k as usize] {
+                        continue;
+                    }
+                    let next = if e + 1 == c.count { 0 } else { e + 1 };
+                    cov.edge(layout, hemi, c.corners[e], c.corners[next], sign);
                 }
-                cov.edge(
-                    layout,
-                    hemi,
-                    c.corners[e],
-                    c.corners[if e + 1 == c.count { 0 } else { e + 1 }],
-                    sign,
-                );
             }
         }
         let faces = layout.faces();
@@ -687,63 +639,47 @@ impl<'a> Query<'a> {
             };
         });
         self.ws.edge_cov = cov;
-        let hemispheres = self.hemispheres();
-        let ws = &mut *self.ws;
-        // Rings holding a face the triangles cover in part: only those need links.
-        let rings = layout.rings();
-        ws.partial_rings.clear();
-        ws.partial_rings.resize(rings.len() * hemispheres, false);
-        for (f, &t) in ws.tri_cov.iter().enumerate() {
-            if t > 0.0 && t < 1.0 {
-                let (hemi, face) = split_face(f, per);
-                ws.partial_rings[hemi * rings.len() + layout.ring_of_face(face)] = true;
-            }
-        }
-        for (idx, o) in ws.outlines.iter().enumerate() {
-            let base = o.hemi as usize * per;
-            let partial = &ws.partial_rings[o.hemi as usize * rings.len()..][..rings.len()];
-            if let Some((face, _)) = o.single_face {
-                if partial[layout.ring_of_face(face)] {
-                    let f = base + face;
-                    ws.links.push((idx as u32, ws.head[f]));
-                    ws.head[f] = ws.links.len() as u32 - 1;
-                }
-                continue;
-            }
-            let mut link = |face: usize| {
-                let f = base + face;
-                if ws.tri_cov[f] > 0.0 && ws.tri_cov[f] < 1.0 {
-                    ws.links.push((idx as u32, ws.head[f]));
-                    ws.head[f] = ws.links.len() as u32 - 1;
-                }
-            };
-            ws.projected[idx]
-                .poly
-                .faces_in_bounds(layout, o.rings, partial, &mut link);
-        }
-        for (v, &t) in ws.vis.iter_mut().zip(&ws.tri_cov) {
+        for (v, &t) in self.ws.vis.iter_mut().zip(&self.ws.tri_cov) {
             *v = (1.0 - t).max(0.0);
         }
     }
 
-    /// Whether strand coverage at tangent-plane point `m`, depth `z`, in `face` lies behind an
-    /// opaque triangle.
-    #[inline]
-    fn hidden(&self, face: usize, m: Vec2, z: f32) -> bool {
-        self.face_triangles(face)
-            .any(|t| t.depth_at(m).is_some_and(|zt| zt < z))
+    /// The least local depth below `z_max` at which the direction of tangent-plane point `m`
+    /// in face `f` meets a counted triangle, or `z_max` if none does; with `any`, 0 for any
+    /// hit. A few counted triangles are tested directly, more through the scene's hierarchy
+    /// ([`Occluders::first_hit`]).
+    fn first_hit(&mut self, f: usize, m: Vec2, z_max: f32, any: bool) -> f32 {
+        let d = Vec3::new(m.x, m.y, 1.0);
+        let hemi = split_face(f, self.faces).0;
+        if self.ws.counted.len() > DIRECT_RAYS {
+            let d = self.frame.to_world(d, hemi);
+            let mut stack = std::mem::take(&mut self.ws.ray_stack);
+            let t = self
+                .occluders
+                .first_hit(self.point.position, d, z_max, any, &mut stack);
+            self.ws.ray_stack = stack;
+            return t;
+        }
+        let d = if hemi == 0 { d } else { flip(d) };
+        let mut best = z_max;
+        for t in &self.ws.counted {
+            match ray_triangle(Vec3::ZERO, d, t.corners) {
+                Some((z, _)) if z > 0.0 && z < best => {
+                    if any {
+                        return 0.0;
+                    }
+                    best = z;
+                }
+                _ => {}
+            }
+        }
+        best
     }
 
-    /// The projected triangles that cover part of `face`.
-    fn face_triangles(&self, face: usize) -> impl Iterator<Item = &Projected> + '_ {
-        let mut l = self.ws.head[face];
-        std::iter::from_fn(move || {
-            (l != NONE).then(|| {
-                let (tri, next) = self.ws.links[l as usize];
-                l = next;
-                &self.ws.projected[tri as usize]
-            })
-        })
+    /// Whether strand coverage at tangent-plane point `m`, depth `z`, in `face` lies behind an
+    /// opaque triangle (asked only where the triangles cover the face in part).
+    fn hidden(&mut self, face: usize, m: Vec2, z: f32) -> bool {
+        self.first_hit(face, m, z, true) < z
     }
 
     /// Add one strand segment. `strand` is its strand id, `id` a stable id of the segment
@@ -846,7 +782,7 @@ impl<'a> Query<'a> {
             };
             let (pa, pb) = (project(ca), project(cb));
             let base = hemi * self.faces;
-            let hide = self.opts.occluders_hide_strands && !self.ws.projected.is_empty();
+            let hide = self.opts.occluders_hide_strands && !self.ws.counted.is_empty();
             let e = pb - pa;
             let e2 = e.length_squared();
             let (iza, izb) = (1.0 / ca.z, 1.0 / cb.z);
@@ -869,7 +805,7 @@ impl<'a> Query<'a> {
                 if self.ws.tri_cov[f] >= 1.0 {
                     return;
                 }
-                if hide && self.ws.head[f] != NONE {
+                if hide && self.ws.tri_cov[f] > 0.0 {
                     let m = (x + y) * 0.5;
                     let s = if e2 > 0.0 { (m - pa).dot(e) / e2 } else { 0.0 };
                     let z = 1.0 / (iza + (izb - iza) * s.clamp(0.0, 1.0));
@@ -959,7 +895,7 @@ impl<'a> Query<'a> {
                 continue;
             }
             if self.opts.occluders_hide_strands
-                && self.ws.head[f] != NONE
+                && self.ws.tri_cov[f] > 0.0
                 && self.hidden(f, m, dist * s.z)
             {
                 continue;
@@ -1068,7 +1004,7 @@ impl<'a> Query<'a> {
                     continue;
                 }
                 let mut to = self.opts.max_distance;
-                if self.ws.head[f] != NONE {
+                if self.ws.tri_cov[f] > 0.0 {
                     let m = project(face.direction);
                     to = to.min(self.occluder_distance(f, m));
                 }
@@ -1086,14 +1022,10 @@ impl<'a> Query<'a> {
         self.ws.cone = schedule;
     }
 
-    /// Distance along the unit direction of tangent-plane point `m` to the nearest triangle
-    /// listed in `face` that contains it (infinity if none).
-    fn occluder_distance(&self, face: usize, m: Vec2) -> f32 {
-        let len = Vec3::new(m.x, m.y, 1.0).length();
-        self.face_triangles(face)
-            .filter_map(|t| t.depth_at(m))
-            .fold(f32::INFINITY, f32::min)
-            * len
+    /// Distance along the direction of tangent-plane point `m` in `face` to the nearest
+    /// counted triangle (infinity if none).
+    fn occluder_distance(&mut self, face: usize, m: Vec2) -> f32 {
+        self.first_hit(face, m, f32::INFINITY, false) * Vec3::new(m.x, m.y, 1.0).length()
     }
 
     /// Finish: write the per-face visibility into `out` (`F` values per hemisphere).
@@ -1243,7 +1175,7 @@ fn clip_to_sphere(a: Vec3, b: Vec3, r: f32) -> Option<(Vec3, Vec3)> {
 /// precision and can pick a point much too near; the box bound keeps the result honest, and
 /// keeps the brute force's cull the same as the prepared scene's, whose hierarchy culls by
 /// boxes.
-fn triangle_distance(a: Vec3, b: Vec3, c: Vec3) -> f32 {
+pub(crate) fn triangle_distance(a: Vec3, b: Vec3, c: Vec3) -> f32 {
     let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
     let to_box = (lo.max(Vec3::ZERO) - hi.min(Vec3::ZERO))
         .as_dvec3()
@@ -1337,7 +1269,14 @@ pub fn visibility_brute_force(
         count: triangles.len() as u32,
     }];
     let behind = crate::enclosure::behind(point.position, triangles, &mesh, &all, &mut ws.stack);
-    let mut q = Query::new(layout, point, opts, ws);
+    let occluders = Occluders {
+        triangles,
+        nodes: &all,
+        mesh: &mesh,
+        behind,
+        max_distance: opts.max_distance,
+    };
+    let mut q = Query::new(layout, point, opts, occluders, ws);
     for (i, t) in triangles.iter().enumerate() {
         q.triangle(
             t,

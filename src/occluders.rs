@@ -130,3 +130,91 @@ pub(crate) fn ray_triangle(o: Vec3, d: Vec3, [a, b, c]: [Vec3; 3]) -> Option<(f3
     }
     Some((e2.dot(qv) * inv, det))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin::uv_sphere;
+    use crate::hash::{hash2, unit_float};
+
+    /// The hierarchy's nearest-first walk, with its pruning, finds what testing every
+    /// triangle finds: the nearest counted hit, from outside the sphere (fronts count) and
+    /// from inside it (behind it: backs count), with and without an AO radius.
+    #[test]
+    fn the_walk_finds_the_nearest_counted_hit() {
+        let c = Vec3::new(0.3, -0.2, 0.1);
+        let mut tris = uv_sphere(c, 1.0, 12);
+        // A two-sided floor that counts from both sides.
+        let (y, s) = (-1.5, 4.0);
+        for v in [
+            [
+                Vec3::new(-s, y, -s),
+                Vec3::new(s, y, -s),
+                Vec3::new(s, y, s),
+            ],
+            [
+                Vec3::new(-s, y, -s),
+                Vec3::new(s, y, s),
+                Vec3::new(-s, y, s),
+            ],
+        ] {
+            tris.push(Triangle { v, two_sided: true });
+        }
+        let (nodes, order) = crate::accel::build(tris.len(), |i| {
+            let v = &tris[i].v;
+            (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]))
+        });
+        let tris: Vec<Triangle> = order.iter().map(|&i| tris[i as usize]).collect();
+        let mesh = crate::enclosure::closed_meshes(&tris, &crate::scene::adjacency(&tris));
+        let sphere = *mesh
+            .iter()
+            .find(|&&m| m != NONE)
+            .expect("the sphere is closed");
+        let u = |i: u32, k: u32| 2.0 * unit_float(hash2(i, k)) - 1.0;
+        let mut stack = Vec::new();
+        let (mut hits, mut misses) = (0, 0);
+        for i in 0..400u32 {
+            let inside = i % 4 == 0;
+            let o = if inside {
+                c + 0.5 * Vec3::new(u(i, 0), u(i, 1), u(i, 2))
+            } else {
+                c + 2.5 * Vec3::new(u(i, 0), u(i, 1).abs(), u(i, 2))
+            };
+            let d = Vec3::new(u(i, 3), u(i, 4), u(i, 5)) * (0.5 + unit_float(hash2(i, 6)));
+            let occ = Occluders {
+                triangles: &tris,
+                nodes: &nodes,
+                mesh: &mesh,
+                behind: if inside { sphere } else { NONE },
+                max_distance: if i % 3 == 0 { 2.0 } else { f32::INFINITY },
+            };
+            let mut want = f32::INFINITY;
+            for (k, tri) in tris.iter().enumerate() {
+                let Some((t, det)) = ray_triangle(o, d, tri.v) else {
+                    continue;
+                };
+                let side = tri.two_sided || (det > 0.0) != occ.back(k);
+                let v = tri.v.map(|v| v - o);
+                let near = triangle_distance(v[0], v[1], v[2]) <= occ.max_distance;
+                if t > 0.0 && side && near {
+                    want = want.min(t);
+                }
+            }
+            let got = occ.first_hit(o, d, f32::INFINITY, false, &mut stack);
+            assert_eq!(got, want, "ray {i} from {o} along {d}");
+            let any = occ.first_hit(o, d, f32::INFINITY, true, &mut stack);
+            assert_eq!(any == 0.0, want.is_finite(), "ray {i}: any-hit");
+            // A bound short of the nearest hit finds nothing.
+            if want.is_finite() {
+                assert_eq!(
+                    occ.first_hit(o, d, 0.5 * want, true, &mut stack),
+                    0.5 * want
+                );
+                hits += 1;
+            } else {
+                misses += 1;
+            }
+        }
+        assert!(hits > 80 && misses > 80, "{hits} hits, {misses} misses");
+    }
+}

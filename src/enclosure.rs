@@ -12,8 +12,9 @@
 //! which then sees its near side rather than its far one (the same outline, at the right depth).
 
 use crate::accel::{walk, Node};
+use crate::occluders::ray_triangle_f64;
 use crate::visibility::Triangle;
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 
 /// No closed mesh.
 pub(crate) const NONE: u32 = u32::MAX;
@@ -103,7 +104,10 @@ pub(crate) fn behind(
             }
             if n.is_leaf() {
                 for i in n.first..n.first + n.count {
-                    if let Some((t, back)) = ray_triangle(o, dd, &triangles[i as usize]) {
+                    let tri = triangles[i as usize].v.map(|v| v.as_dvec3());
+                    if let Some((t, det)) = ray_triangle_f64(o, dd, tri) {
+                        // A negative determinant: the ray meets the triangle's back.
+                        let back = det < 0.0;
                         if t > eps && t < best.0 {
                             best = (t, i, back);
                         }
@@ -124,31 +128,6 @@ pub(crate) fn behind(
         found = m;
     }
     found
-}
-
-/// Where the ray `o + t d` meets the triangle (Möller-Trumbore, in double precision), and
-/// whether it meets its back (the side its counter-clockwise normal points away from).
-fn ray_triangle(o: DVec3, d: DVec3, tri: &Triangle) -> Option<(f64, bool)> {
-    let [a, b, c] = tri.v.map(|v| v.as_dvec3());
-    let (e1, e2) = (b - a, c - a);
-    let pv = d.cross(e2);
-    let det = e1.dot(pv);
-    if det == 0.0 || !det.is_finite() {
-        return None;
-    }
-    let inv = 1.0 / det;
-    let tv = o - a;
-    let u = tv.dot(pv) * inv;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let qv = tv.cross(e1);
-    let v = d.dot(qv) * inv;
-    if v < 0.0 || u + v > 1.0 {
-        return None;
-    }
-    // det = e1 · (d x e2) = -d · (e1 x e2): negative when d runs along the normal.
-    Some((e2.dot(qv) * inv, det < 0.0))
 }
 
 #[cfg(test)]

@@ -107,29 +107,48 @@ fn entry(node: &Node, o: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {
     (near <= far).then_some(near)
 }
 
-/// Where the ray `o + t d` meets the triangle `[a, b, c]` (Möller-Trumbore), with the
-/// determinant, positive when the ray meets the side its counter-clockwise normal faces.
-#[inline]
-pub(crate) fn ray_triangle(o: Vec3, d: Vec3, [a, b, c]: [Vec3; 3]) -> Option<(f32, f32)> {
-    let (e1, e2) = (b - a, c - a);
-    let pv = d.cross(e2);
-    let det = e1.dot(pv);
-    if !(det != 0.0) {
-        return None;
-    }
-    let inv = 1.0 / det;
-    let tv = o - a;
-    let u = tv.dot(pv) * inv;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let qv = tv.cross(e1);
-    let v = d.dot(qv) * inv;
-    if !(v >= 0.0 && u + v <= 1.0) {
-        return None;
-    }
-    Some((e2.dot(qv) * inv, det))
+/// One Möller-Trumbore body for both precisions: where the ray `o + t d` meets the triangle
+/// `[a, b, c]`, with the determinant `e1 · (d × e2) = -d · n`, positive when the ray meets the
+/// side its counter-clockwise normal `n` faces.
+macro_rules! moller_trumbore {
+    ($(#[$doc:meta])* $name:ident, $v:ty, $s:ty) => {
+        $(#[$doc])*
+        #[inline]
+        pub(crate) fn $name(o: $v, d: $v, [a, b, c]: [$v; 3]) -> Option<($s, $s)> {
+            let (e1, e2) = (b - a, c - a);
+            let pv = d.cross(e2);
+            let det = e1.dot(pv);
+            if det == 0.0 {
+                return None;
+            }
+            let inv = 1.0 / det;
+            let tv = o - a;
+            let u = tv.dot(pv) * inv;
+            if !(0.0..=1.0).contains(&u) {
+                return None;
+            }
+            let qv = tv.cross(e1);
+            let v = d.dot(qv) * inv;
+            if !(v >= 0.0 && u + v <= 1.0) {
+                return None;
+            }
+            Some((e2.dot(qv) * inv, det))
+        }
+    };
 }
+
+moller_trumbore!(
+    /// Ray and triangle in single precision (the strands-behind rays).
+    ray_triangle,
+    Vec3,
+    f32
+);
+moller_trumbore!(
+    /// Ray and triangle in double precision (the enclosure's probe rays).
+    ray_triangle_f64,
+    glam::DVec3,
+    f64
+);
 
 #[cfg(test)]
 mod tests {

@@ -302,7 +302,7 @@ impl Polygon {
     }
 
     /// [`Polygon::single_face`] given the polygon's [`Polygon::ring_range`].
-    pub(crate) fn single_face_in(
+    fn single_face_in(
         &self,
         layout: &Layout,
         (ring, ring_hi): (usize, usize),
@@ -351,7 +351,7 @@ impl Polygon {
 
     /// The rings the polygon may reach: from the ring of its distance lower bound to the ring of
     /// its farthest corner.
-    pub(crate) fn ring_range(&self, layout: &Layout) -> (usize, usize) {
+    fn ring_range(&self, layout: &Layout) -> (usize, usize) {
         let r_max_sq = self
             .corners()
             .iter()
@@ -488,7 +488,8 @@ impl Cuts {
 /// Call `visit(face, solid_angle)` for every face the polygon covers, with the solid angle of
 /// the part of the face it covers.
 pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(usize, f32)) {
-    if let Some((face, omega)) = poly.single_face(layout) {
+    let (ring_lo, ring_hi) = poly.ring_range(layout);
+    if let Some((face, omega)) = poly.single_face_in(layout, (ring_lo, ring_hi)) {
         visit(face, omega as f32);
         return;
     }
@@ -498,7 +499,6 @@ pub fn polygon_coverage(layout: &Layout, poly: &Polygon, visit: &mut impl FnMut(
     let mut kinks = [0.0f64; Polygon::MAX];
     let (phi_lo, phi_hi) = poly.azimuth_range(&mut kinks);
     let kinks = &kinks[..corners.len()];
-    let (ring_lo, ring_hi) = poly.ring_range(layout);
     let radii = layout.radii_sq();
     let mut cuts = Cuts::default();
     for ring in ring_lo..=ring_hi {

@@ -292,7 +292,8 @@ pub struct Stats {
     pub segments: u32,
     /// Far-field clusters projected as densities.
     pub clusters: u32,
-    /// Triangles projected.
+    /// Triangles counted: facing the point (or two-sided) and within the AO radius; only their
+    /// outline is projected.
     pub triangles: u32,
     /// Faces traced through the density far field.
     pub cones: u32,

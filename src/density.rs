@@ -19,23 +19,34 @@
 
 use crate::math::{outer, Tensor};
 use crate::visibility::Segment;
-use glam::{UVec3, Vec3, Vec4};
+use glam::{Mat4, UVec3, Vec3, Vec4};
 
-/// The density pyramid of a set of strands. Every level's densities lie in one array and
-/// every level's tensors in another, so that a cone's steps, which change level as they go,
-/// index one array each.
+/// The density pyramid of a set of strands. Level 0 holds densities alone; every level above
+/// holds each voxel's density and tensor together ([`Voxel`]), so that a cone step reads one
+/// record per lane, and all of them lie in one array, so that a cone's steps, which change
+/// level as they go, index one array.
 #[derive(Clone, Debug)]
 pub struct DensityGrid {
     origin: Vec3,
     /// Size of a level-0 voxel (level `i`'s are `2^i` times as large).
     voxel: f32,
     levels: Vec<LevelIndex>,
+    /// Level 0's densities.
     sigma: Vec<f32>,
-    tensor: Vec<Tensor>,
+    /// Levels 1 and up.
+    voxels: Vec<Voxel>,
     /// The `α w L`-weighted mean opacity and width of the strands, for
     /// [`finite_width_factor`].
     mean_opacity: f32,
     mean_width: f32,
+}
+
+/// One voxel above level 0: `(σ, xx, yy, zz)` and `(xy, xz, yz, 0)`, its density and the
+/// mean direction tensor of what it holds, as two aligned four-lane loads.
+#[derive(Clone, Copy, Debug)]
+struct Voxel {
+    a: Vec4,
+    b: Vec4,
 }
 
 /// Where one level lies in [`DensityGrid`]'s arrays.
@@ -44,16 +55,15 @@ struct LevelIndex {
     dims: UVec3,
     /// Level-0 voxel coordinates to this level's.
     scale: f32,
-    sigma: u32,
-    /// Strides of y and z in the densities.
+    /// Strides of y and z in this level's voxels.
     sy: u32,
     sz: u32,
-    /// The tensors read at this level: level 0 borrows level 1's, at coordinates halved
-    /// (`tensor_scale` 1/2).
-    tensor: u32,
-    ty: u32,
-    tz: u32,
-    tensor_scale: f32,
+    /// The records read at this level, in [`DensityGrid::voxels`]: its own, except that level
+    /// 0 reads level 1's tensors, at coordinates halved (`record_scale` 1/2).
+    record: u32,
+    ry: u32,
+    rz: u32,
+    record_scale: f32,
 }
 
 /// Most voxels along the longest side of level 0.
@@ -81,6 +91,9 @@ impl DensityGrid {
         // (level 0 has no tensors: level 1's serve it). The arrays are allocated once and each
         // level is built in place from the one below it.
         let mut levels = Vec::new();
+        // Where each level's densities and tensors lie while the pyramid is built: all
+        // densities in one array, the tensors of levels 1 and up in another.
+        let mut offsets = Vec::new();
         let (mut at, mut at_tensor, mut d) = (0u32, 0u32, dims);
         loop {
             let i = levels.len();
@@ -88,14 +101,14 @@ impl DensityGrid {
             levels.push(LevelIndex {
                 dims: d,
                 scale: 1.0 / (1u32 << i) as f32,
-                sigma: at,
                 sy: d.x,
                 sz: d.x * d.y,
-                tensor: at_tensor,
-                ty: d.x,
-                tz: d.x * d.y,
-                tensor_scale: 1.0,
+                record: at_tensor,
+                ry: d.x,
+                rz: d.x * d.y,
+                record_scale: 1.0,
             });
+            offsets.push((at, at_tensor));
             at += n;
             if i > 0 {
                 at_tensor += n;
@@ -108,11 +121,11 @@ impl DensityGrid {
         }
         let one = levels[1];
         (
-            levels[0].tensor,
-            levels[0].ty,
-            levels[0].tz,
-            levels[0].tensor_scale,
-        ) = (one.tensor, one.ty, one.tz, 0.5);
+            levels[0].record,
+            levels[0].ry,
+            levels[0].rz,
+            levels[0].record_scale,
+        ) = (one.record, one.ry, one.rz, 0.5);
         let mut sigma = vec![0.0f32; at as usize];
         let mut tensor = vec![[0.0f32; 6]; at_tensor as usize];
         // Level 0 keeps no tensor, so the directions are summed straight into level 1's
@@ -168,18 +181,19 @@ impl DensityGrid {
         drop(mass1);
         for i in 1..levels.len() {
             let (from, to) = (levels[i - 1], levels[i]);
-            let (below, here) = sigma.split_at_mut(to.sigma as usize);
-            let below = &below[from.sigma as usize..];
+            let (from_at, to_at) = (offsets[i - 1], offsets[i]);
+            let (below, here) = sigma.split_at_mut(to_at.0 as usize);
+            let below = &below[from_at.0 as usize..];
             let here = &mut here[..(to.dims.x * to.dims.y * to.dims.z) as usize];
             if i == 1 {
                 // Level 1's tensors came from the deposit above.
                 downsample(from.dims, below, None, to.dims, here, None);
             } else {
-                let (tb, th) = tensor.split_at_mut(to.tensor as usize);
+                let (tb, th) = tensor.split_at_mut(to_at.1 as usize);
                 downsample(
                     from.dims,
                     below,
-                    Some(&tb[from.tensor as usize..]),
+                    Some(&tb[from_at.1 as usize..]),
                     to.dims,
                     here,
                     Some(&mut th[..here.len()]),
@@ -191,12 +205,25 @@ impl DensityGrid {
         } else {
             (0.0, 0.0)
         };
+        // Pack levels 1 and up: tensor `j` belongs with density `n0 + j`.
+        let n0 = offsets[1].0 as usize;
+        let voxels = tensor
+            .iter()
+            .zip(&sigma[n0..])
+            .map(|(t, &s)| Voxel {
+                a: Vec4::new(s, t[0], t[1], t[2]),
+                b: Vec4::new(t[3], t[4], t[5], 0.0),
+            })
+            .collect();
+        drop(tensor);
+        sigma.truncate(n0);
+        sigma.shrink_to_fit();
         DensityGrid {
             origin,
             voxel,
             levels,
             sigma,
-            tensor,
+            voxels,
             mean_opacity,
             mean_width,
         }
@@ -209,7 +236,7 @@ impl DensityGrid {
 
     /// Bytes held.
     pub fn memory(&self) -> usize {
-        self.sigma.len() * 4 + self.tensor.len() * 24
+        self.sigma.len() * 4 + self.voxels.len() * std::mem::size_of::<Voxel>()
     }
 
     /// The steps of a cone of angular diameter `cone` from `x`, from distance `t0` (or where
@@ -362,8 +389,7 @@ impl DensityGrid {
             let o = g0 * l.scale;
             let (dx, dy, dz) = (gx * l.scale, gy * l.scale, gz * l.scale);
             let max = (l.dims - UVec3::ONE).as_vec3();
-            let sigma = &self.sigma[l.sigma as usize..];
-            let tensor = &self.tensor[l.tensor as usize..];
+            let records = &self.voxels[l.record as usize..];
             for &(t, full, corr) in &steps[first..stop] {
                 let a = enter.max(Vec4::splat(t));
                 let b = exit.min(Vec4::splat(t + full)).max(a);
@@ -371,33 +397,34 @@ impl DensityGrid {
                 let cx = voxel_of(o.x + dx * mid, max.x);
                 let cy = voxel_of(o.y + dy * mid, max.y);
                 let cz = voxel_of(o.z + dz * mid, max.z);
-                let at = flat_index(cx, cy, cz, l.sy, l.sz);
-                let mut s = [0.0; LANES];
-                for i in 0..LANES {
-                    s[i] = sigma[at[i] as usize];
-                }
-                let s = Vec4::from_array(s);
-                if s == Vec4::ZERO {
-                    continue;
-                }
-                // The tensors' voxel, `c` scaled to their level and floored (a quarter
-                // voxel up, so that no coordinate sits on a tie).
-                let (ts, up) = (Vec4::splat(l.tensor_scale), Vec4::splat(0.25));
-                let at = flat_index(
-                    floor(cx * ts + up),
-                    floor(cy * ts + up),
-                    floor(cz * ts + up),
-                    l.ty,
-                    l.tz,
-                );
-                let mut k = [[0.0; LANES]; 6];
-                for i in 0..LANES {
-                    let t = &tensor[at[i] as usize];
-                    for j in 0..6 {
-                        k[j][i] = t[j];
+                // Each lane's density and tensor, lane by lane across `s` and `k`.
+                let (s, [k0, k1]) = if run.level == 0 {
+                    let at = flat_index(cx, cy, cz, l.sy, l.sz);
+                    let s = Vec4::from_array(at.map(|i| self.sigma[i as usize]));
+                    if s == Vec4::ZERO {
+                        continue;
                     }
-                }
-                let k = k.map(Vec4::from_array);
+                    // Level 1's tensors: `c` scaled to their level and floored (a quarter
+                    // voxel up, so that no coordinate sits on a tie).
+                    let (rs, up) = (Vec4::splat(l.record_scale), Vec4::splat(0.25));
+                    let at = flat_index(
+                        floor(cx * rs + up),
+                        floor(cy * rs + up),
+                        floor(cz * rs + up),
+                        l.ry,
+                        l.rz,
+                    );
+                    (s, gather(records, at))
+                } else {
+                    let k = gather(records, flat_index(cx, cy, cz, l.ry, l.rz));
+                    if k[0].x_axis == Vec4::ZERO {
+                        continue;
+                    }
+                    (k[0].x_axis, k)
+                };
+                let k = [
+                    k0.y_axis, k0.z_axis, k0.w_axis, k1.x_axis, k1.y_axis, k1.z_axis,
+                ];
                 let q = k[0] * w[0]
                     + k[1] * w[1]
                     + k[2] * w[2]
@@ -410,6 +437,17 @@ impl DensityGrid {
         }
         tau.to_array()
     }
+}
+
+/// The records at `at` in `records`, transposed: the first matrix's columns are the lanes'
+/// `σ`, `xx`, `yy` and `zz`, the second's their `xy`, `xz`, `yz` and 0.
+#[inline]
+fn gather(records: &[Voxel], at: [u32; LANES]) -> [Mat4; 2] {
+    let r = at.map(|i| records[i as usize]);
+    [
+        Mat4::from_cols(r[0].a, r[1].a, r[2].a, r[3].a).transpose(),
+        Mat4::from_cols(r[0].b, r[1].b, r[2].b, r[3].b).transpose(),
+    ]
 }
 
 /// Faces traced together by [`DensityGrid::optical_depths`].

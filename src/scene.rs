@@ -387,6 +387,10 @@ pub struct WorldFace {
     pub vector_integral: Vec3,
     /// `∫ sin(ω, axis) dω` over the face: the hair diffuse weight for a strand along the axis.
     pub sine_integral: f32,
+    /// The face's ring, hemisphere 1's counted after hemisphere 0's. The faces of one ring lie
+    /// at one angle from the axis: [`crate::Material::shade`] evaluates what depends on that
+    /// angle alone once per run of faces of one ring.
+    pub ring: u32,
 }
 
 /// The faces at a point in world space, in the order of the visibility values (hemisphere 0,
@@ -407,12 +411,14 @@ pub fn face_directions_into(
 ) {
     let frame = Frame::new(point.position, point.axis, opts.seed, opts.rotate_frame);
     out.clear();
+    let rings = layout.rings().len() as u32;
     for h in 0..point.hemispheres() {
-        out.extend(layout.faces().iter().map(|f| WorldFace {
+        out.extend(layout.faces().iter().enumerate().map(|(i, f)| WorldFace {
             direction: frame.to_world(f.direction, h),
             solid_angle: f.solid_angle,
             vector_integral: frame.to_world(f.vector_integral, h),
             sine_integral: f.sine_integral,
+            ring: h as u32 * rings + layout.ring_of_face(i) as u32,
         }));
     }
 }

@@ -73,9 +73,19 @@ impl Material {
                 .sum()
             }
             Material::Fiber(fiber) => {
+                // The longitudinal terms depend on the angle from the tangent alone: once per
+                // ring (from its first face's direction), not once per face.
                 let table = fiber.prepare(axis, wo);
-                lit.map(|((g, &v), &l)| l * (v * g.solid_angle) * table.eval(g.direction))
-                    .sum()
+                let mut ring = None;
+                let mut m = [0.0; 4];
+                lit.map(|((g, &v), &l)| {
+                    if ring != Some(g.ring) {
+                        ring = Some(g.ring);
+                        m = table.longitudinal(table.sin_theta(g.direction));
+                    }
+                    l * (v * g.solid_angle) * table.eval_with(g.direction, &m)
+                })
+                .sum()
             }
         }
     }
@@ -346,8 +356,27 @@ impl FiberTable {
     /// The scattering function toward the prepared `ω_o` from unit direction `wi` (per unit
     /// solid angle; its cosine is included, as in pbrt's `f · |cos θ|`).
     pub fn eval(&self, wi: Vec3) -> Vec3 {
-        let sin_i = self.t.dot(wi).clamp(-1.0, 1.0);
+        self.eval_with(wi, &self.longitudinal(self.sin_theta(wi)))
+    }
+
+    /// `sin θ` of unit direction `wi`: its cosine with the tangent.
+    fn sin_theta(&self, wi: Vec3) -> f32 {
+        self.t.dot(wi).clamp(-1.0, 1.0)
+    }
+
+    /// The longitudinal terms `M_p` of lobes R, TT, TRT and the residual from a direction of
+    /// `sin θ_i` `sin_i`.
+    fn longitudinal(&self, sin_i: f32) -> [f32; 4] {
         let cos_i = (1.0 - sin_i * sin_i).max(0.0).sqrt();
+        std::array::from_fn(|p| {
+            let (so, co) = self.shifted[p];
+            self.m[p].eval(cos_i, co, sin_i, so)
+        })
+    }
+
+    /// [`FiberTable::eval`] with the longitudinal terms `m` given.
+    fn eval_with(&self, wi: Vec3, m: &[f32; 4]) -> Vec3 {
+        let sin_i = self.sin_theta(wi);
         let wi_perp = (wi - self.t * sin_i).normalize_or_zero();
         let cos_phi = wi_perp.dot(self.wo_perp).clamp(-1.0, 1.0);
         let phi = if wi_perp == Vec3::ZERO || self.wo_perp == Vec3::ZERO {
@@ -361,11 +390,9 @@ impl FiberTable {
         let mut out = Vec3::ZERO;
         for p in 0..3 {
             let n = self.az[p][k] * (1.0 - f) + self.az[p][k + 1] * f;
-            let (so, co) = self.shifted[p];
-            out += n * self.m[p].eval(cos_i, co, sin_i, so);
+            out += n * m[p];
         }
-        let (so, co) = self.shifted[3];
-        out + self.residual * self.m[3].eval(cos_i, co, sin_i, so)
+        out + self.residual * m[3]
     }
 }
 
@@ -590,6 +617,45 @@ mod tests {
                 "{m:?}: {by_faces} vs {mc}"
             );
         }
+    }
+
+    /// The fiber's shade, which takes the longitudinal terms once per ring, is the sum of its
+    /// per-direction evaluation over the faces, under light and visibility that vary face by
+    /// face, in both hemispheres.
+    #[test]
+    fn fiber_shade_is_the_sum_over_faces() {
+        let layout = Layout::new(LayoutParams::new(256)).unwrap();
+        let t = Vec3::new(0.3, -0.5, 0.8).normalize();
+        let wo = Vec3::new(-0.2, 0.9, 0.3).normalize();
+        let m = Material::Fiber(Fiber::from_color(Vec3::new(0.5, 0.3, 0.1)).unwrap());
+        let p = ShadingPoint::strand(Vec3::ZERO, t, None);
+        let faces = face_directions(&layout, p, &Options::default());
+        assert_eq!(faces.len(), 2 * layout.face_count());
+        let vis: Vec<f32> = (0..faces.len())
+            .map(|i| ((i * 37) % 11) as f32 / 10.0)
+            .collect();
+        let light: Vec<Vec3> = faces
+            .iter()
+            .map(|g| {
+                Vec3::new(
+                    1.0 + g.direction.x,
+                    2.0 - g.direction.y,
+                    0.5 + g.direction.z.abs(),
+                )
+            })
+            .collect();
+        let got = m.shade(t, wo, &faces, &vis, &light);
+        let prepared = m.prepare(t, wo);
+        let want: Vec3 = faces
+            .iter()
+            .zip(&vis)
+            .zip(&light)
+            .map(|((g, &v), &l)| l * (v * g.solid_angle) * prepared.eval(g.direction))
+            .sum();
+        assert!(
+            ((got - want) / want).abs().max_element() < 1e-4,
+            "{got} vs {want}"
+        );
     }
 
     #[test]

@@ -481,7 +481,8 @@ fn logistic(x: f32, s: f32) -> f32 {
 
 /// An angle wrapped into `[-π, π]`.
 fn wrap_pi(x: f32) -> f32 {
-    let y = (x + PI).rem_euclid(TAU) - PI;
+    // By `floor`, not `rem_euclid` (a call to `fmodf`, a third of the fiber's preparation).
+    let y = x - TAU * ((x + PI) / TAU).floor();
     y.clamp(-PI, PI)
 }
 

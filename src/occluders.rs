@@ -11,7 +11,7 @@
 use crate::accel::Node;
 use crate::enclosure::NONE;
 use crate::visibility::{triangle_distance, Triangle};
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 /// The triangles of one query, with their hierarchy.
 #[derive(Clone, Copy, Debug)]
@@ -46,10 +46,11 @@ impl Occluders<'_> {
         any: bool,
         stack: &mut Vec<(u32, f32)>,
     ) -> f32 {
-        let inv = d.recip();
+        let inv = Vec3A::from(d).recip();
+        let (oa, da) = (Vec3A::from(o), Vec3A::from(d));
         let mut best = t_max;
         stack.clear();
-        match self.nodes.first().and_then(|n| entry(n, o, inv, best)) {
+        match self.nodes.first().and_then(|n| entry(n, oa, inv, best)) {
             Some(t) => stack.push((0, t)),
             None => return best,
         }
@@ -60,8 +61,8 @@ impl Occluders<'_> {
             let n = &self.nodes[ni as usize];
             if !n.is_leaf() {
                 let (a, b) = (n.first, n.first + 1);
-                let ta = entry(&self.nodes[a as usize], o, inv, best);
-                let tb = entry(&self.nodes[b as usize], o, inv, best);
+                let ta = entry(&self.nodes[a as usize], oa, inv, best);
+                let tb = entry(&self.nodes[b as usize], oa, inv, best);
                 match (ta, tb) {
                     (Some(ta), Some(tb)) if ta <= tb => stack.extend([(b, tb), (a, ta)]),
                     (Some(ta), Some(tb)) => stack.extend([(a, ta), (b, tb)]),
@@ -73,7 +74,7 @@ impl Occluders<'_> {
             }
             for i in n.first as usize..(n.first + n.count) as usize {
                 let tri = &self.triangles[i];
-                let Some((t, det)) = ray_triangle(o, d, tri.v) else {
+                let Some((t, det)) = ray_triangle_a(oa, da, tri.v.map(Vec3A::from)) else {
                     continue;
                 };
                 // `det > 0`: the ray meets the front (the side the counter-clockwise normal
@@ -100,8 +101,11 @@ impl Occluders<'_> {
 /// Where the ray from `o` along the direction whose reciprocal is `inv` enters the box of
 /// `node`, if it does before `t_max` (slab test).
 #[inline]
-fn entry(node: &Node, o: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {
-    let (a, b) = ((node.min - o) * inv, (node.max - o) * inv);
+fn entry(node: &Node, o: Vec3A, inv: Vec3A, t_max: f32) -> Option<f32> {
+    let (a, b) = (
+        (Vec3A::from(node.min) - o) * inv,
+        (Vec3A::from(node.max) - o) * inv,
+    );
     let near = a.min(b).max_element().max(0.0);
     let far = a.max(b).min_element().min(t_max);
     (near <= far).then_some(near)
@@ -141,6 +145,12 @@ moller_trumbore!(
     /// Ray and triangle in single precision (the strands-behind rays).
     ray_triangle,
     Vec3,
+    f32
+);
+moller_trumbore!(
+    /// [`ray_triangle`] in SIMD lanes (the hierarchy's rays).
+    ray_triangle_a,
+    Vec3A,
     f32
 );
 moller_trumbore!(

@@ -22,9 +22,9 @@ use crate::visibility::Segment;
 use glam::{Mat4, UVec3, Vec3, Vec4};
 
 /// The density pyramid of a set of strands. Level 0 holds densities alone; every level above
-/// holds each voxel's density and tensor together ([`Voxel`]), so that a cone step reads one
-/// record per lane, and all of them lie in one array, so that a cone's steps, which change
-/// level as they go, index one array.
+/// holds each voxel's density and tensor together ([`Voxel`]), one record per cone step and
+/// lane. The records of all levels lie in one array, which a cone's steps index as they
+/// change level.
 #[derive(Clone, Debug)]
 pub struct DensityGrid {
     origin: Vec3,

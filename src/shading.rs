@@ -43,6 +43,8 @@ impl Material {
     /// Outgoing radiance toward `wo` (unit, pointing away from the point) at a point whose igloo
     /// axis is `axis` (a surface's unit normal; a strand's unit tangent), from the faces and
     /// their visibility and incident light (the same order, `F` values per hemisphere).
+    /// `faces` are [`crate::face_directions`]' for the point: what depends on the angle from
+    /// the axis alone is evaluated once per run of faces of one [`WorldFace::ring`].
     pub fn shade(
         &self,
         axis: Vec3,
@@ -62,12 +64,20 @@ impl Material {
             Material::KajiyaKay(kk) => {
                 let t_o = axis.dot(wo).clamp(-1.0, 1.0);
                 let cos_o = (1.0 - t_o * t_o).max(0.0).sqrt();
+                // The mirror cone's term depends on the angle from the tangent alone: once per
+                // ring.
+                let mut ring = None;
+                let mut lobe = 0.0;
                 lit.map(|((g, &v), &l)| {
-                    let t_i = axis.dot(g.direction).clamp(-1.0, 1.0);
-                    let cos_i = (1.0 - t_i * t_i).max(0.0).sqrt();
-                    // cos(θ_i + θ_o) with θ = the angle from the normal plane: the mirror cone.
-                    let c = (cos_i * cos_o - t_i * t_o).max(0.0);
-                    let spec = kk.specular * (kk.norm * c.powf(kk.exponent) * g.solid_angle);
+                    if ring != Some(g.ring) {
+                        ring = Some(g.ring);
+                        let t_i = axis.dot(g.direction).clamp(-1.0, 1.0);
+                        let cos_i = (1.0 - t_i * t_i).max(0.0).sqrt();
+                        // cos(θ_i + θ_o), θ the angle from the normal plane: the mirror cone.
+                        let c = (cos_i * cos_o - t_i * t_o).max(0.0);
+                        lobe = kk.norm * c.powf(kk.exponent);
+                    }
+                    let spec = kk.specular * (lobe * g.solid_angle);
                     l * v * (kk.diffuse * (g.sine_integral / (PI * PI)) + spec)
                 })
                 .sum()
@@ -620,15 +630,14 @@ mod tests {
         }
     }
 
-    /// The fiber's shade, which takes the longitudinal terms once per ring, is the sum of its
-    /// per-direction evaluation over the faces, under light and visibility that vary face by
-    /// face, in both hemispheres.
+    /// The hair materials' shade, which takes what depends on the angle from the tangent once
+    /// per ring, is the sum of their per-direction evaluation over the faces, under light and
+    /// visibility that vary face by face, in both hemispheres.
     #[test]
-    fn fiber_shade_is_the_sum_over_faces() {
+    fn hair_shade_is_the_sum_over_faces() {
         let layout = Layout::new(LayoutParams::new(256)).unwrap();
         let t = Vec3::new(0.3, -0.5, 0.8).normalize();
         let wo = Vec3::new(-0.2, 0.9, 0.3).normalize();
-        let m = Material::Fiber(Fiber::from_color(Vec3::new(0.5, 0.3, 0.1)).unwrap());
         let p = ShadingPoint::strand(Vec3::ZERO, t, None);
         let faces = face_directions(&layout, p, &Options::default());
         assert_eq!(faces.len(), 2 * layout.face_count());
@@ -638,25 +647,29 @@ mod tests {
         let light: Vec<Vec3> = faces
             .iter()
             .map(|g| {
-                Vec3::new(
-                    1.0 + g.direction.x,
-                    2.0 - g.direction.y,
-                    0.5 + g.direction.z.abs(),
-                )
+                let d = g.direction;
+                Vec3::new(1.0 + d.x, 2.0 - d.y, 0.5 + d.z.abs())
             })
             .collect();
-        let got = m.shade(t, wo, &faces, &vis, &light);
-        let prepared = m.prepare(t, wo);
-        let want: Vec3 = faces
-            .iter()
-            .zip(&vis)
-            .zip(&light)
-            .map(|((g, &v), &l)| l * (v * g.solid_angle) * prepared.eval(g.direction))
-            .sum();
-        assert!(
-            ((got - want) / want).abs().max_element() < 1e-4,
-            "{got} vs {want}"
-        );
+        // Kajiya-Kay's diffuse term weights a face by its sine integral, not by its centre's
+        // sine, so the comparison takes its specular term alone.
+        for m in [
+            Material::KajiyaKay(KajiyaKay::new(Vec3::ZERO, Vec3::splat(0.3), 30.0).unwrap()),
+            Material::Fiber(Fiber::from_color(Vec3::new(0.5, 0.3, 0.1)).unwrap()),
+        ] {
+            let got = m.shade(t, wo, &faces, &vis, &light);
+            let prepared = m.prepare(t, wo);
+            let want: Vec3 = faces
+                .iter()
+                .zip(&vis)
+                .zip(&light)
+                .map(|((g, &v), &l)| l * (v * g.solid_angle) * prepared.eval(g.direction))
+                .sum();
+            assert!(
+                ((got - want) / want).abs().max_element() < 1e-4,
+                "{m:?}: {got} vs {want}"
+            );
+        }
     }
 
     #[test]

@@ -64,40 +64,48 @@ impl Material {
             Material::KajiyaKay(kk) => {
                 let t_o = axis.dot(wo).clamp(-1.0, 1.0);
                 let cos_o = (1.0 - t_o * t_o).max(0.0).sqrt();
-                // The mirror cone's term depends on the angle from the tangent alone: once per
-                // ring.
-                let mut ring = None;
-                let mut lobe = 0.0;
+                let mut lobe = PerRing::default();
                 lit.map(|((g, &v), &l)| {
-                    if ring != Some(g.ring) {
-                        ring = Some(g.ring);
+                    let lobe = lobe.get(g, || {
                         let t_i = axis.dot(g.direction).clamp(-1.0, 1.0);
                         let cos_i = (1.0 - t_i * t_i).max(0.0).sqrt();
                         // cos(θ_i + θ_o), θ the angle from the normal plane: the mirror cone.
                         let c = (cos_i * cos_o - t_i * t_o).max(0.0);
-                        lobe = kk.norm * c.powf(kk.exponent);
-                    }
+                        kk.norm * c.powf(kk.exponent)
+                    });
                     let spec = kk.specular * (lobe * g.solid_angle);
                     l * v * (kk.diffuse * (g.sine_integral / (PI * PI)) + spec)
                 })
                 .sum()
             }
             Material::Fiber(fiber) => {
-                // The longitudinal terms depend on the angle from the tangent alone: once per
-                // ring (from its first face's direction), not once per face.
                 let table = fiber.prepare(axis, wo);
-                let mut ring = None;
-                let mut m = [0.0; 4];
+                let mut m = PerRing::default();
                 lit.map(|((g, &v), &l)| {
-                    if ring != Some(g.ring) {
-                        ring = Some(g.ring);
-                        m = table.longitudinal(table.sin_theta(g.direction));
-                    }
+                    let m = m.get(g, || table.longitudinal(table.sin_theta(g.direction)));
                     l * (v * g.solid_angle) * table.eval_with(g.direction, &m)
                 })
                 .sum()
             }
         }
+    }
+}
+
+/// A term that depends on a face's angle from the axis alone (a hair material's mirror cone
+/// or longitudinal lobes): computed at the first face of each run of faces of one ring
+/// ([`WorldFace::ring`]), whose faces all lie at that angle, and reused for the rest.
+#[derive(Default)]
+struct PerRing<T> {
+    ring: Option<u32>,
+    value: T,
+}
+
+impl<T: Copy> PerRing<T> {
+    fn get(&mut self, face: &WorldFace, term: impl FnOnce() -> T) -> T {
+        if self.ring != Some(face.ring) {
+            (self.ring, self.value) = (Some(face.ring), term());
+        }
+        self.value
     }
 }
 
@@ -398,9 +406,8 @@ impl FiberTable {
         let k = (x as usize).min(PHI_BINS - 1);
         let f = x - k as f32;
         let mut out = Vec3::ZERO;
-        for p in 0..3 {
-            let n = self.az[p][k] * (1.0 - f) + self.az[p][k + 1] * f;
-            out += n * m[p];
+        for (az, m) in self.az.iter().zip(m) {
+            out += (az[k] * (1.0 - f) + az[k + 1] * f) * *m;
         }
         out + self.residual * m[3]
     }

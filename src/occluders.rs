@@ -46,8 +46,8 @@ impl Occluders<'_> {
         any: bool,
         stack: &mut Vec<(u32, f32)>,
     ) -> f32 {
-        let inv = Vec3A::from(d).recip();
         let (oa, da) = (Vec3A::from(o), Vec3A::from(d));
+        let inv = da.recip();
         let mut best = t_max;
         stack.clear();
         match self.nodes.first().and_then(|n| entry(n, oa, inv, best)) {
@@ -74,7 +74,7 @@ impl Occluders<'_> {
             }
             for i in n.first as usize..(n.first + n.count) as usize {
                 let tri = &self.triangles[i];
-                let Some((t, det)) = ray_triangle_a(oa, da, tri.v.map(Vec3A::from)) else {
+                let Some((t, det)) = ray_triangle(oa, da, tri.v.map(Vec3A::from)) else {
                     continue;
                 };
                 // `det > 0`: the ray meets the front (the side the counter-clockwise normal
@@ -142,14 +142,9 @@ macro_rules! moller_trumbore {
 }
 
 moller_trumbore!(
-    /// Ray and triangle in single precision (the strands-behind rays).
+    /// Ray and triangle in single precision, in SIMD lanes (the strands-behind rays and the
+    /// cones' ends).
     ray_triangle,
-    Vec3,
-    f32
-);
-moller_trumbore!(
-    /// [`ray_triangle`] in SIMD lanes (the hierarchy's rays).
-    ray_triangle_a,
     Vec3A,
     f32
 );
@@ -219,7 +214,8 @@ mod tests {
             };
             let mut want = f32::INFINITY;
             for (k, tri) in tris.iter().enumerate() {
-                let Some((t, det)) = ray_triangle(o, d, tri.v) else {
+                let Some((t, det)) = ray_triangle(o.into(), d.into(), tri.v.map(Vec3A::from))
+                else {
                     continue;
                 };
                 let side = tri.two_sided || (det > 0.0) != occ.back(k);

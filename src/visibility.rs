@@ -40,7 +40,7 @@ use crate::igloo::Layout;
 use crate::occluders::{ray_triangle, Occluders};
 use crate::projection::{clip_above, flip, project, Frame};
 use crate::Error;
-use glam::{DVec3, Vec2, Vec3};
+use glam::{DVec3, Vec2, Vec3, Vec3A};
 
 /// A straight piece of a strand: a thin cylinder from `p0` to `p1`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -664,7 +664,7 @@ impl<'a> Query<'a> {
         let d = if hemi == 0 { d } else { flip(d) };
         let mut best = z_max;
         for t in &self.ws.counted {
-            match ray_triangle(Vec3::ZERO, d, t.corners) {
+            match ray_triangle(Vec3A::ZERO, d.into(), t.corners.map(Vec3A::from)) {
                 Some((z, _)) if z > 0.0 && z < best => {
                     if any {
                         return 0.0;

@@ -224,11 +224,16 @@ impl Lighting {
         self.environment_into(layout, &frame, hemispheres, out);
         // An area light hides the environment behind it: each face's covered fraction trades
         // the face's mean environment radiance for the light's, until none is left (lights in
-        // front of each other both add; a face's environment is hidden at most once).
+        // front of each other both add; a face's environment is hidden at most once). The
+        // lights are summed apart and the environment's open fraction added at the end: taking
+        // the hidden part off a bright environment as each light comes left rounding errors
+        // of that environment's size, and a negative radiance where a light covers the face.
         let (environment, mut open): (Vec<Vec3>, Vec<f32>) = if self.area.is_empty() {
             (Vec::new(), Vec::new())
         } else {
-            (out.to_vec(), vec![1.0; n])
+            let environment = out.to_vec();
+            out.fill(Vec3::ZERO);
+            (environment, vec![1.0; n])
         };
         for light in &self.area {
             emitter_triangles(&light.emitter, point.position, &mut |tri| {
@@ -239,13 +244,15 @@ impl Lighting {
                         polygon_coverage(layout, &poly, &mut |face, omega| {
                             let i = h * f + face;
                             let c = omega / faces[face].solid_angle;
-                            let hidden = c.min(open[i]);
-                            open[i] -= hidden;
-                            out[i] += light.radiance * c - environment[i] * hidden;
+                            open[i] -= c.min(open[i]);
+                            out[i] += light.radiance * c;
                         });
                     }
                 }
             });
+        }
+        for ((o, e), open) in out.iter_mut().zip(&environment).zip(&open) {
+            *o += *e * *open;
         }
         for light in &self.distant {
             if let Some(i) = face_of_world(layout, &frame, point.kind, light.direction) {
@@ -1063,6 +1070,53 @@ mod tests {
             } else {
                 assert!(a.x <= b.x);
             }
+        }
+    }
+
+    /// Dim lights in front of a very bright environment: no face goes negative (taking the
+    /// hidden environment off as each light came left rounding errors of the environment's
+    /// size, below zero where a light covers a face), and a face they cover entirely shows
+    /// their radiance up to the rounding of its coverage.
+    #[test]
+    fn dim_lights_before_a_bright_environment_stay_non_negative() {
+        let layout = Layout::new(LayoutParams::new(256)).unwrap();
+        let dim = AreaLight {
+            emitter: Emitter::Rect {
+                center: Vec3::new(0.0, 0.5, 0.0),
+                half_u: Vec3::new(2.0, 0.0, 0.0),
+                half_v: Vec3::new(0.0, 0.0, 2.0),
+                normal: Vec3::NEG_Y,
+            },
+            radiance: Vec3::splat(0.25),
+        };
+        let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
+        let mut out = vec![Vec3::ZERO; 256];
+        let bright = 3e11;
+        for lights in [1, 3] {
+            let lighting = Lighting {
+                area: vec![dim; lights],
+                environment: Environment::Constant(Vec3::splat(bright)),
+                ..Default::default()
+            };
+            lighting
+                .incident(&layout, p, &Options::default(), &mut out)
+                .unwrap();
+            let low = out
+                .iter()
+                .map(|c| c.min_element())
+                .fold(f32::INFINITY, f32::min);
+            assert!(low >= 0.0, "{lights} lights: {low}");
+            // The rectangle covers the faces up to 76° from the normal whole, to within the
+            // rounding of their coverage (what a sliver of the bright environment adds).
+            let covered = (0..256).filter(|&i| layout.faces()[i].theta[1] < 1.2);
+            let mut n = 0;
+            for i in covered {
+                let want = 0.25 * lights as f32;
+                let err = (out[i].x - want).abs();
+                assert!(err < 1e-6 * bright, "face {i}: {} vs {want}", out[i]);
+                n += 1;
+            }
+            assert!(n > 100, "{n} faces covered");
         }
     }
 

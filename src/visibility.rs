@@ -446,8 +446,8 @@ const CONE_SKIP: f32 = 1e-3;
 const DIRECT_RAYS: usize = 32;
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 16;
-/// A wide segment's sub-lines lie this many face widths apart.
-const SUBLINE_SPACING: f32 = 0.5;
+/// A wide segment's sub-lines lie this many face widths apart (see `Query::segment`).
+const SUBLINE_SPACING: f32 = 1.0;
 
 /// One visibility query in progress: feed it triangles first, then segments and clusters.
 pub(crate) struct Query<'a> {
@@ -736,8 +736,10 @@ impl<'a> Query<'a> {
         } else {
             std::f32::consts::PI
         };
-        // One sub-line per half face of width (a quarter gave the same errors against Embree
-        // to 0.0001, at 10% more instructions per point).
+        // One sub-line per face of width. Against Embree (600 points, F = 256) half a face
+        // gave the same errors to 0.0001 on the built-in scene and on straight.hair, at 11%
+        // more instructions per point; a face and a half raised the strand errors
+        // (0.0027 -> 0.0029 built-in, 0.0049 -> 0.0054 straight.hair).
         let sublines = if opts.coverage == CoverageRule::Exact && opts.model == Model::Calibrated {
             ((width / (SUBLINE_SPACING * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
         } else {

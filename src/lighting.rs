@@ -119,6 +119,10 @@ pub struct Lighting {
 
 /// Sides of the polygon that stands in for a disk.
 const DISK_SIDES: usize = 12;
+/// A face whose open fraction (the part no area light covers) is below this is taken as
+/// covered whole, as the triangle pass snaps its coverage: summed in single precision, a
+/// light's coverage of a face it covers whole falls short of 1 by a few ulps.
+const OPEN_SNAP: f32 = 1e-6;
 
 impl Lighting {
     /// Ambient occlusion lighting: a constant white environment of radiance 1.
@@ -251,8 +255,12 @@ impl Lighting {
                 }
             });
         }
-        for ((o, e), open) in out.iter_mut().zip(&environment).zip(&open) {
-            *o += *e * *open;
+        for ((o, e), &open) in out.iter_mut().zip(&environment).zip(&open) {
+            // A face the lights cover whole keeps a few ulps of open fraction from the rounding
+            // of its coverage, which would show a sliver of a bright environment through them.
+            if open > OPEN_SNAP {
+                *o += *e * open;
+            }
         }
         for light in &self.distant {
             if let Some(i) = face_of_world(layout, &frame, point.kind, light.direction) {
@@ -1106,14 +1114,15 @@ mod tests {
                 .map(|c| c.min_element())
                 .fold(f32::INFINITY, f32::min);
             assert!(low >= 0.0, "{lights} lights: {low}");
-            // The rectangle covers the faces up to 76° from the normal whole, to within the
-            // rounding of their coverage (what a sliver of the bright environment adds).
+            // The rectangle covers the faces up to 76° from the normal whole: they get the
+            // lights alone, with no sliver of the bright environment through the rounding of
+            // their coverage (the top face showed 8,941 instead of 0.25).
             let covered = (0..256).filter(|&i| layout.faces()[i].theta[1] < 1.2);
             let mut n = 0;
             for i in covered {
                 let want = 0.25 * lights as f32;
                 let err = (out[i].x - want).abs();
-                assert!(err < 1e-6 * bright, "face {i}: {} vs {want}", out[i]);
+                assert!(err < 1e-5, "face {i}: {} vs {want}", out[i]);
                 n += 1;
             }
             assert!(n > 100, "{n} faces covered");

@@ -447,7 +447,7 @@ const DIRECT_RAYS: usize = 32;
 /// Most parallel sub-lines a wide (near) segment is spread over.
 const MAX_SUBLINES: usize = 16;
 /// A wide segment's sub-lines lie this many face widths apart (see `Query::segment`).
-const SUBLINE_SPACING: f32 = 1.0;
+const SUBLINE_SPACING: f32 = 0.5;
 
 /// One visibility query in progress: feed it triangles first, then segments and clusters.
 pub(crate) struct Query<'a> {
@@ -736,10 +736,12 @@ impl<'a> Query<'a> {
         } else {
             std::f32::consts::PI
         };
-        // One sub-line per face of width. Against Embree (600 points, F = 256) half a face
-        // gave the same errors to 0.0001 on the built-in scene and on straight.hair, at 11%
-        // more instructions per point; a face and a half raised the strand errors
-        // (0.0027 -> 0.0029 built-in, 0.0049 -> 0.0054 straight.hair).
+        // One sub-line per half face of width (a quarter gave the same errors against Embree
+        // to 0.0001, at 10% more instructions per point). One per face left the AO against
+        // Embree as it was (600 points, F = 256, built-in and straight.hair) for 10% fewer
+        // instructions, but moved coverage between neighbouring faces: the per-face error on
+        // strand points' clear faces at F = 64 rose from 0.0068 to 0.0082
+        // (`tests/reference_embree.rs`, bound 0.008), and the same at three quarters.
         let sublines = if opts.coverage == CoverageRule::Exact && opts.model == Model::Calibrated {
             ((width / (SUBLINE_SPACING * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
         } else {

@@ -1037,20 +1037,27 @@ mod tests {
         );
     }
 
-    /// Lights in front of each other: the environment behind them is hidden once, never
-    /// driven negative.
-    #[test]
-    fn overlapping_lights_hide_the_environment_once() {
-        let layout = Layout::new(LayoutParams::new(256)).unwrap();
-        let black = AreaLight {
+    /// A 4 x 4 rectangle light of `radiance` half a unit above the origin, facing down: from a
+    /// surface point at the origin (normal +Y) it covers the faces up to 76° from the normal
+    /// whole.
+    fn light_above(radiance: Vec3) -> AreaLight {
+        AreaLight {
             emitter: Emitter::Rect {
                 center: Vec3::new(0.0, 0.5, 0.0),
                 half_u: Vec3::new(2.0, 0.0, 0.0),
                 half_v: Vec3::new(0.0, 0.0, 2.0),
                 normal: Vec3::NEG_Y,
             },
-            radiance: Vec3::ZERO,
-        };
+            radiance,
+        }
+    }
+
+    /// Lights in front of each other: the environment behind them is hidden once, never
+    /// driven negative.
+    #[test]
+    fn overlapping_lights_hide_the_environment_once() {
+        let layout = Layout::new(LayoutParams::new(256)).unwrap();
+        let black = light_above(Vec3::ZERO);
         let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
         let mut out = vec![Vec3::ZERO; 256];
         let one = Lighting {
@@ -1088,15 +1095,7 @@ mod tests {
     #[test]
     fn dim_lights_before_a_bright_environment_stay_non_negative() {
         let layout = Layout::new(LayoutParams::new(256)).unwrap();
-        let dim = AreaLight {
-            emitter: Emitter::Rect {
-                center: Vec3::new(0.0, 0.5, 0.0),
-                half_u: Vec3::new(2.0, 0.0, 0.0),
-                half_v: Vec3::new(0.0, 0.0, 2.0),
-                normal: Vec3::NEG_Y,
-            },
-            radiance: Vec3::splat(0.25),
-        };
+        let dim = light_above(Vec3::splat(0.25));
         let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
         let mut out = vec![Vec3::ZERO; 256];
         let bright = 3e11;

@@ -21,15 +21,28 @@
 //! converged, 5x better than the Monte Carlo sigma bound `sqrt(AO (1 - AO) / n)` of 0.0033
 //! (Sobol sampling); the binned reference (4,096 rays per face) is within 0.001 per face.
 //!
+//! # Per face
+//!
+//! The AO is a cosine-weighted sum over the faces, blind to coverage that moves between
+//! faces of one ring; the per-face rows ([`FACE_ROWS`]) are not. At F = 64 and F = 256 with
+//! every segment projected they hold the near field; at the host default they hold the
+//! density far field to the hair's own scatter about its mean. Checked by hand: a wide
+//! segment's sub-lines one face apart instead of half (`SUBLINE_SPACING`, a change the AO
+//! could not see) fails `F=256 exact` (strand clear faces 0.0096 -> 0.0174, bound 0.013); the
+//! density cones turned 0.3 rad about the normal fail `F=256 host default` in every class
+//! (ground clear faces 0.0358 -> 0.0625, bound 0.0458), where the AO bounds fail by 8% (ground
+//! 0.0070, bound 0.0065); cones of a strand point's second hemisphere traced in its first
+//! fail it at strand points (clear faces 0.169, bound 0.087).
+//!
 //! # The bounds bite
 //!
 //! [`wrong_calibration_fails_the_bounds`] checks that igloo with strands 10% too wide or 10%
-//! too narrow (relative to Embree's) fails the AO bounds of both exact rows and the per-face
-//! bounds, and that the paper's `δV = s / d` model fails the F = 256 bounds at the strengths
+//! too narrow (relative to Embree's) fails the AO bounds of every row and the per-face bounds
+//! of the exact rows, and that the paper's `δV = s / d` model fails the F = 256 bounds at the strengths
 //! that fit each class best (16, 32, 64: swept from 0.5 to 256 in factors of 2, it never
 //! comes within 0.025 at strand points). At the host-default row a 10% wider strand still
 //! improves the ground (the F = 256 faces err bright there, bias +0.0045) but fails at the
-//! head.
+//! head. Every per-face row fails with each face given its neighbour's visibility.
 
 #![cfg(feature = "embree")]
 
@@ -340,13 +353,11 @@ fn ambient_occlusion_matches_embree() {
     }
 }
 
-/// Per-face agreement at F = 64: Embree bins 2^18 uniform rays per point (4,096 per face) into
-/// igloo's faces, found through the same frame. Measured over 8 points per class.
-const FACES: u32 = 64;
-const FACE_RAYS: u32 = 1 << 18;
+/// Shading points per class for the per-face comparisons.
 const FACE_POINTS: usize = 8;
 
 /// Per-class bounds on the per-face visibility error.
+#[derive(Clone, Copy)]
 struct FaceBound {
     /// RMS over all faces of the class's points.
     all: f32,
@@ -356,27 +367,146 @@ struct FaceBound {
     worst: f32,
 }
 
-/// Measured (RMS all, RMS clear, worst face): ground 0.0194, 0.0035, 0.088; head 0.0128,
-/// 0.0129, 0.117; strand 0.0152, 0.0056, 0.090. Faces partly covered by a triangle carry most
-/// of the error at ground and strand points (RMS 0.046 and 0.026 there, igloo brighter by 0.035
-/// and 0.010 on average): see the report of issue 6.
-const FACE_BOUNDS: [FaceBound; 3] = [
-    FaceBound {
-        all: 0.0253,
-        clear: 0.0054,
-        worst: 0.15,
+/// A setting held to per-face bounds, against Embree's binned reference at its face count
+/// ([`face_fixture`]) over [`FACE_POINTS`] points per class.
+struct FaceRow {
+    name: &'static str,
+    faces: u32,
+    density: bool,
+    /// Ground, head, strand.
+    bounds: [FaceBound; 3],
+}
+
+/// The bounds of the three classes from their RMS over all faces, RMS over clear faces and
+/// worst faces.
+const fn face_bounds(all: [f32; 3], clear: [f32; 3], worst: [f32; 3]) -> [FaceBound; 3] {
+    let mut b = [FaceBound {
+        all: 0.0,
+        clear: 0.0,
+        worst: 0.0,
+    }; 3];
+    let mut c = 0;
+    while c < 3 {
+        b[c] = FaceBound {
+            all: all[c],
+            clear: clear[c],
+            worst: worst[c],
+        };
+        c += 1;
+    }
+    b
+}
+
+const FACE_ROWS: [FaceRow; 3] = [
+    // Measured (RMS all, RMS clear, worst face): ground 0.0194, 0.0035, 0.088; head 0.0128,
+    // 0.0129, 0.117; strand 0.0152, 0.0056, 0.090. Faces partly covered by a triangle carry
+    // most of the error at ground and strand points (RMS 0.046 and 0.026 there, igloo brighter
+    // by 0.035 and 0.010 on average): see the report of issue 6.
+    FaceRow {
+        name: "F=64 exact",
+        faces: 64,
+        density: false,
+        bounds: face_bounds(
+            [0.0253, 0.0170, 0.0200],
+            [0.0054, 0.0172, 0.0080],
+            [0.15; 3],
+        ),
     },
-    FaceBound {
-        all: 0.0170,
-        clear: 0.0172,
-        worst: 0.15,
+    // The near field at the render host's face count. Measured: ground 0.0149, 0.0032, 0.095;
+    // head 0.0161, 0.0164, 0.160; strand 0.0123, 0.0096, 0.127.
+    FaceRow {
+        name: "F=256 exact",
+        faces: 256,
+        density: false,
+        bounds: face_bounds(
+            [0.0197, 0.0212, 0.0164],
+            [0.0050, 0.0215, 0.0130],
+            [0.120, 0.202, 0.159],
+        ),
     },
-    FaceBound {
-        all: 0.0200,
-        clear: 0.0080,
-        worst: 0.15,
+    // The render host's setting. The density far field gives each face the local mean of the
+    // strands beyond 0.1, not the strands themselves: its per-face error is the scatter of
+    // sparse hair about that mean (these 2,000 strands, 0.08 apart at the roots, put a few
+    // strands in each face). Against `F=256 exact`, on eight head points: RMS 0.077 per face,
+    // and 0.026 with ten times the strands at a tenth of the width (the same density), as
+    // 1 / sqrt(10) predicts; the AO, a sum over faces, is within the bounds of [`ROWS`].
+    // These bounds catch a far field that sends depth to the wrong faces, which the AO
+    // cannot see. Measured: ground 0.0395, 0.0358, 0.231; head 0.0802, 0.0834, 0.412; strand
+    // 0.0470, 0.0689, 0.335.
+    FaceRow {
+        name: "F=256 host default",
+        faces: 256,
+        density: true,
+        bounds: face_bounds(
+            [0.0504, 0.1013, 0.0598],
+            [0.0458, 0.1053, 0.0872],
+            [0.290, 0.516, 0.420],
+        ),
     },
 ];
+
+impl FaceRow {
+    fn options(&self) -> Options {
+        Options {
+            density_beyond: self.density.then_some(DENSITY_BEYOND),
+            near_segments: self.density.then_some(NEAR_SEGMENTS),
+            ..Default::default()
+        }
+    }
+
+    fn layout(&self) -> Layout {
+        Layout::new(LayoutParams::new(self.faces)).unwrap()
+    }
+
+    /// Per class: (RMS over all faces, RMS over clear faces, worst face) of `scene` with
+    /// `opts` against this row's binned reference, each hemisphere's values first moved
+    /// `turn` faces along (0: as computed; 1: every face gets its successor's, the next in
+    /// its ring).
+    fn errors(&self, scene: &Scene, opts: &Options, turn: usize) -> [(f32, f32, f32); 3] {
+        let f = fixture();
+        let ff = face_fixture(self.faces);
+        let l = self.layout();
+        [0, 1, 2].map(|c| {
+            let (mut all, mut n_all, mut clear, mut n_clear, mut worst) =
+                (0.0f64, 0, 0.0f64, 0, 0.0f32);
+            for (i, p) in f.points[c][..FACE_POINTS].iter().enumerate() {
+                let mut v = vec![0.0; p.hemispheres() * self.faces as usize];
+                scene
+                    .visibility(&l, *p, opts, &mut Workspace::default(), &mut v)
+                    .unwrap();
+                for hemisphere in v.chunks_mut(self.faces as usize) {
+                    hemisphere.rotate_left(turn);
+                }
+                for ((a, b), &is_clear) in v.iter().zip(&ff.reference[c][i]).zip(&ff.clear[c][i]) {
+                    let d = (a - b) as f64;
+                    all += d * d;
+                    n_all += 1;
+                    if is_clear {
+                        clear += d * d;
+                        n_clear += 1;
+                    }
+                    worst = worst.max(d.abs() as f32);
+                }
+            }
+            (
+                (all / n_all as f64).sqrt() as f32,
+                (clear / n_clear.max(1) as f64).sqrt() as f32,
+                worst,
+            )
+        })
+    }
+
+    /// The classes whose bounds `e` exceeds.
+    fn failures(&self, e: &[(f32, f32, f32); 3]) -> Vec<&'static str> {
+        (0..3)
+            .filter(|&c| {
+                let b = &self.bounds[c];
+                e[c].0 > b.all || e[c].1 > b.clear || e[c].2 > b.worst
+            })
+            .map(|c| CLASSES[c])
+            .collect()
+    }
+}
 
 /// The binned reference at each face point, and which faces triangles leave clear.
 struct FaceFixture {
@@ -384,13 +514,24 @@ struct FaceFixture {
     clear: [Vec<Vec<bool>>; 3],
 }
 
-fn face_fixture() -> &'static FaceFixture {
-    static FACE_FIXTURE: OnceLock<FaceFixture> = OnceLock::new();
-    FACE_FIXTURE.get_or_init(|| {
+/// Embree's per-face reference at `faces` (64 or 256) per hemisphere: `4,096 x faces` uniform
+/// rays per point (over the hemisphere at surface points, 4,096 per face; over the sphere at
+/// strand points, 2,048 per face), binned into igloo's faces through the same frame; and which
+/// faces no triangle covers any part of. Traced once per face count.
+fn face_fixture(faces: u32) -> &'static FaceFixture {
+    static FIXTURES: [(u32, OnceLock<FaceFixture>); 2] =
+        [(64, OnceLock::new()), (256, OnceLock::new())];
+    let (_, cell) = FIXTURES
+        .iter()
+        .find(|(f, _)| *f == faces)
+        .expect("a binned reference at this face count");
+    cell.get_or_init(|| {
         let f = fixture();
         let t = Instant::now();
-        let l = Layout::new(LayoutParams::new(FACES)).unwrap();
+        let rays = 4096 * faces;
+        let l = Layout::new(LayoutParams::new(faces)).unwrap();
         let o = Options::default();
+        let faces = faces as usize;
         let triangles_only = Scene::new(Strands::default(), f.built.triangles.clone()).unwrap();
         let mut reference: [Vec<Vec<f32>>; 3] = Default::default();
         let mut clear: [Vec<Vec<bool>>; 3] = Default::default();
@@ -400,21 +541,21 @@ fn face_fixture() -> &'static FaceFixture {
                 .enumerate()
                 .map(|(i, p)| {
                     let h = p.hemispheres();
-                    let n = h * FACES as usize;
+                    let n = h * faces;
                     let frame = Frame::new(p.position, p.axis, o.seed, o.rotate_frame);
                     let face_of = |d: Vec3| {
                         let loc = frame.to_local(d);
                         if loc.z >= 0.0 {
                             l.face_of_direction(loc)
                         } else {
-                            FACES as usize + l.face_of_direction(flip(loc))
+                            faces + l.face_of_direction(flip(loc))
                         }
                     };
                     let want = f.embree.binned_visibility(
                         p.position,
                         p.axis,
                         h == 2,
-                        FACE_RAYS,
+                        rays,
                         sample_index(c, i),
                         own_strand(p),
                         &face_of,
@@ -429,7 +570,7 @@ fn face_fixture() -> &'static FaceFixture {
                 .unzip();
         }
         eprintln!(
-            "binned reference: {} points x {FACE_RAYS} rays in {:.1} s",
+            "F={faces}: binned reference: {} points x {rays} rays in {:.1} s",
             3 * FACE_POINTS,
             t.elapsed().as_secs_f32()
         );
@@ -437,63 +578,26 @@ fn face_fixture() -> &'static FaceFixture {
     })
 }
 
-/// Per class: (RMS over all faces, RMS over clear faces, worst face) of `scene` with `opts`.
-fn face_errors(scene: &Scene, opts: &Options) -> [(f32, f32, f32); 3] {
-    let f = fixture();
-    let ff = face_fixture();
-    let l = Layout::new(LayoutParams::new(FACES)).unwrap();
-    [0, 1, 2].map(|c| {
-        let (mut all, mut n_all, mut clear, mut n_clear, mut worst) =
-            (0.0f64, 0, 0.0f64, 0, 0.0f32);
-        for (i, p) in f.points[c][..FACE_POINTS].iter().enumerate() {
-            let mut v = vec![0.0; p.hemispheres() * FACES as usize];
-            scene
-                .visibility(&l, *p, opts, &mut Workspace::default(), &mut v)
-                .unwrap();
-            for ((a, b), &is_clear) in v.iter().zip(&ff.reference[c][i]).zip(&ff.clear[c][i]) {
-                let d = (a - b) as f64;
-                all += d * d;
-                n_all += 1;
-                if is_clear {
-                    clear += d * d;
-                    n_clear += 1;
-                }
-                worst = worst.max(d.abs() as f32);
-            }
-        }
-        (
-            (all / n_all as f64).sqrt() as f32,
-            (clear / n_clear.max(1) as f64).sqrt() as f32,
-            worst,
-        )
-    })
-}
-
-/// The classes whose face bounds `e` exceeds.
-fn face_failures(e: &[(f32, f32, f32); 3]) -> Vec<&'static str> {
-    (0..3)
-        .filter(|&c| {
-            let b = &FACE_BOUNDS[c];
-            e[c].0 > b.all || e[c].1 > b.clear || e[c].2 > b.worst
-        })
-        .map(|c| CLASSES[c])
-        .collect()
-}
-
 #[test]
 fn face_visibility_matches_embree() {
     let f = fixture();
-    let e = face_errors(&f.igloo, &Options::default());
-    for c in 0..3 {
-        let b = &FACE_BOUNDS[c];
-        eprintln!(
-            "F={FACES} {:>6}: per-face rms {:.4} (bound {}), clear faces {:.4} ({}), worst face {:.4} ({})",
-            CLASSES[c], e[c].0, b.all, e[c].1, b.clear, e[c].2, b.worst
-        );
+    let mut failed = Vec::new();
+    for r in &FACE_ROWS {
+        let e = r.errors(&f.igloo, &r.options(), 0);
+        for c in 0..3 {
+            let b = &r.bounds[c];
+            eprintln!(
+                "{} {:>6}: per-face rms {:.4} (bound {}), clear faces {:.4} ({}), worst face {:.4} ({})",
+                r.name, CLASSES[c], e[c].0, b.all, e[c].1, b.clear, e[c].2, b.worst
+            );
+        }
+        if !r.failures(&e).is_empty() {
+            failed.push((r.name, e));
+        }
     }
     assert!(
-        face_failures(&e).is_empty(),
-        "per-face errors {e:?} exceed the bounds"
+        failed.is_empty(),
+        "per-face errors exceed the bounds: {failed:?}"
     );
 }
 
@@ -516,13 +620,21 @@ fn wrong_calibration_fails_the_bounds() {
                 e.map(|x| x.mean_abs)
             );
         }
-        let e = face_errors(&wrong, &Options::default());
-        let failed = face_failures(&e);
-        eprintln!("widths x{scale}, per face: {e:?}: fails {failed:?}");
-        assert!(
-            !failed.is_empty(),
-            "strand widths x{scale} pass the per-face bounds: {e:?}"
-        );
+        // The far field's per-face error is the hair's own scatter (see `FACE_ROWS`), which
+        // 10% in the widths hardly moves: its row is held to the AO bounds for widths.
+        for r in FACE_ROWS.iter().filter(|r| !r.density) {
+            let e = r.errors(&wrong, &r.options(), 0);
+            let failed = r.failures(&e);
+            eprintln!(
+                "widths x{scale}, {} per face: {e:?}: fails {failed:?}",
+                r.name
+            );
+            assert!(
+                !failed.is_empty(),
+                "{}: strand widths x{scale} pass the per-face bounds: {e:?}",
+                r.name
+            );
+        }
     }
     let row = &ROWS[1];
     for strength in PAPER_STRENGTHS {
@@ -541,10 +653,24 @@ fn wrong_calibration_fails_the_bounds() {
             "the paper model at strength {strength} passes the {} bounds",
             row.name
         );
-        let e = face_errors(&f.igloo, &o);
+        // At the exact row's F = 64 (the paper model has no density far field).
+        let r = &FACE_ROWS[0];
+        let e = r.errors(&f.igloo, &o, 0);
         assert!(
-            !face_failures(&e).is_empty(),
-            "the paper model at strength {strength} passes the per-face bounds: {e:?}"
+            !r.failures(&e).is_empty(),
+            "the paper model at strength {strength} passes the {} per-face bounds: {e:?}",
+            r.name
+        );
+    }
+    // Every row fails with each face given its neighbour's visibility.
+    for r in &FACE_ROWS {
+        let e = r.errors(&f.igloo, &r.options(), 1);
+        let failed = r.failures(&e);
+        eprintln!("{} turned by a face: {e:?}: fails {failed:?}", r.name);
+        assert!(
+            !failed.is_empty(),
+            "{}: faces turned by one pass the per-face bounds: {e:?}",
+            r.name
         );
     }
 }

@@ -408,9 +408,9 @@ impl DensityGrid {
                     // voxel up, so that no coordinate sits on a tie).
                     let (rs, up) = (Vec4::splat(l.record_scale), Vec4::splat(0.25));
                     let at = flat_index(
-                        floor(cx * rs + up),
-                        floor(cy * rs + up),
-                        floor(cz * rs + up),
+                        floor(cx * rs + up).max(Vec4::ZERO),
+                        floor(cy * rs + up).max(Vec4::ZERO),
+                        floor(cz * rs + up).max(Vec4::ZERO),
                         l.ry,
                         l.rz,
                     );
@@ -473,11 +473,13 @@ const MAGIC: f32 = 8_388_608.0;
 const MAGIC_BITS: u32 = 0x4b00_0000;
 
 /// `floor` in four lanes by the float's own rounding: adding 2^23 - 1/2 leaves
-/// `round(x - 1/2)` in the low mantissa bits, for `|x| < 2^22`, which vectorises where `floor`
-/// does not (SSE2 has no rounding instruction). An exact integer may land on the one below.
+/// `round(x - 1/2)` in the low mantissa bits, for `1/2 <= x < 2^22`, which vectorises where
+/// `floor` does not (SSE2 has no rounding instruction). An exact integer may land on the one
+/// below. Below 1/2 the result is 0 or -1/2 (the sum falls under 2^23, where floats lie half
+/// a unit apart), so callers clamp at 0.
 #[inline]
 fn floor(p: Vec4) -> Vec4 {
-    // Exact: the sum lies in [2^23, 2^24) wherever `|p| < 2^22`.
+    // Exact: the sum lies in [2^23, 2^24) wherever `1/2 <= p < 2^22`.
     (p + Vec4::splat(MAGIC - 0.5)) - Vec4::splat(MAGIC)
 }
 

@@ -242,6 +242,19 @@ fn errors(got: &[f32], want: &[f32]) -> Errors {
     }
 }
 
+/// Every segment projected (`density: false`), or the render host's density far field.
+fn options(density: bool) -> Options {
+    Options {
+        density_beyond: density.then_some(DENSITY_BEYOND),
+        near_segments: density.then_some(NEAR_SEGMENTS),
+        ..Default::default()
+    }
+}
+
+fn layout(faces: u32) -> Layout {
+    Layout::new(LayoutParams::new(faces)).unwrap()
+}
+
 /// An igloo setting held to bounds on the mean absolute AO error.
 struct Row {
     name: &'static str,
@@ -287,15 +300,11 @@ const ROWS: [Row; 3] = [
 
 impl Row {
     fn options(&self) -> Options {
-        Options {
-            density_beyond: self.density.then_some(DENSITY_BEYOND),
-            near_segments: self.density.then_some(NEAR_SEGMENTS),
-            ..Default::default()
-        }
+        options(self.density)
     }
 
     fn layout(&self) -> Layout {
-        Layout::new(LayoutParams::new(self.faces)).unwrap()
+        layout(self.faces)
     }
 
     /// The AO errors of each class with `scene` and `opts`.
@@ -398,10 +407,12 @@ const fn face_bounds(all: [f32; 3], clear: [f32; 3], worst: [f32; 3]) -> [FaceBo
 }
 
 const FACE_ROWS: [FaceRow; 3] = [
-    // Measured (RMS all, RMS clear, worst face): ground 0.0194, 0.0035, 0.088; head 0.0128,
-    // 0.0129, 0.117; strand 0.0152, 0.0056, 0.090. Faces partly covered by a triangle carry
-    // most of the error at ground and strand points (RMS 0.046 and 0.026 there, igloo brighter
-    // by 0.035 and 0.010 on average): see the report of issue 6.
+    // Measured (RMS all, RMS clear, worst face): ground 0.0194, 0.0035, 0.088; head 0.0136,
+    // 0.0139, 0.117; strand 0.0154, 0.0068, 0.090 (session 11; the bounds are issue 6's,
+    // set when the head gave 0.0128, 0.0129 and strands 0.0152, 0.0056). Faces partly
+    // covered by a triangle carry most of the error at ground and strand points (RMS 0.046
+    // and 0.026 there, igloo brighter by 0.035 and 0.010 on average): see the report of
+    // issue 6.
     FaceRow {
         name: "F=64 exact",
         faces: 64,
@@ -447,15 +458,11 @@ const FACE_ROWS: [FaceRow; 3] = [
 
 impl FaceRow {
     fn options(&self) -> Options {
-        Options {
-            density_beyond: self.density.then_some(DENSITY_BEYOND),
-            near_segments: self.density.then_some(NEAR_SEGMENTS),
-            ..Default::default()
-        }
+        options(self.density)
     }
 
     fn layout(&self) -> Layout {
-        Layout::new(LayoutParams::new(self.faces)).unwrap()
+        layout(self.faces)
     }
 
     /// Per class: (RMS over all faces, RMS over clear faces, worst face) of `scene` with
@@ -529,7 +536,7 @@ fn face_fixture(faces: u32) -> &'static FaceFixture {
         let f = fixture();
         let t = Instant::now();
         let rays = 4096 * faces;
-        let l = Layout::new(LayoutParams::new(faces)).unwrap();
+        let l = layout(faces);
         let o = Options::default();
         let faces = faces as usize;
         let triangles_only = Scene::new(Strands::default(), f.built.triangles.clone()).unwrap();

@@ -14,7 +14,7 @@
 //! Each bound is the measured error times 1.25 plus 0.0005 (AO) or 0.001 (per face), rounded
 //! up: just above what igloo does today, far below the targets, which are checked to
 //! hold over the bounds. The measured numbers are beside each bound in [`ROWS`] and
-//! [`FACE_BOUNDS`].
+//! [`FACE_ROWS`].
 //!
 //! The reference's own noise: two references from independent samples differ by a mean
 //! |d| of 0.0009 (ground), 0.0007 (head), 0.0009 (strand), so one is within about 0.0006 of
@@ -365,45 +365,17 @@ fn ambient_occlusion_matches_embree() {
 /// Shading points per class for the per-face comparisons.
 const FACE_POINTS: usize = 8;
 
-/// Per-class bounds on the per-face visibility error.
-#[derive(Clone, Copy)]
-struct FaceBound {
-    /// RMS over all faces of the class's points.
-    all: f32,
-    /// RMS over the faces no triangle covers any part of.
-    clear: f32,
-    /// Largest error of any face.
-    worst: f32,
-}
-
 /// A setting held to per-face bounds, against Embree's binned reference at its face count
 /// ([`face_fixture`]) over [`FACE_POINTS`] points per class.
 struct FaceRow {
     name: &'static str,
     faces: u32,
     density: bool,
-    /// Ground, head, strand.
-    bounds: [FaceBound; 3],
-}
-
-/// The bounds of the three classes from their RMS over all faces, RMS over clear faces and
-/// worst faces.
-const fn face_bounds(all: [f32; 3], clear: [f32; 3], worst: [f32; 3]) -> [FaceBound; 3] {
-    let mut b = [FaceBound {
-        all: 0.0,
-        clear: 0.0,
-        worst: 0.0,
-    }; 3];
-    let mut c = 0;
-    while c < 3 {
-        b[c] = FaceBound {
-            all: all[c],
-            clear: clear[c],
-            worst: worst[c],
-        };
-        c += 1;
-    }
-    b
+    /// Bounds per class (ground, head, strand) on the RMS error over all faces of its points,
+    /// on the RMS over the faces no triangle covers any part of, and on the worst face.
+    all: [f32; 3],
+    clear: [f32; 3],
+    worst: [f32; 3],
 }
 
 const FACE_ROWS: [FaceRow; 3] = [
@@ -417,11 +389,9 @@ const FACE_ROWS: [FaceRow; 3] = [
         name: "F=64 exact",
         faces: 64,
         density: false,
-        bounds: face_bounds(
-            [0.0253, 0.0170, 0.0200],
-            [0.0054, 0.0172, 0.0080],
-            [0.15; 3],
-        ),
+        all: [0.0253, 0.0170, 0.0200],
+        clear: [0.0054, 0.0172, 0.0080],
+        worst: [0.15; 3],
     },
     // The near field at the render host's face count. Measured: ground 0.0149, 0.0032, 0.095;
     // head 0.0161, 0.0164, 0.160; strand 0.0123, 0.0096, 0.127.
@@ -429,11 +399,9 @@ const FACE_ROWS: [FaceRow; 3] = [
         name: "F=256 exact",
         faces: 256,
         density: false,
-        bounds: face_bounds(
-            [0.0197, 0.0212, 0.0164],
-            [0.0050, 0.0215, 0.0130],
-            [0.120, 0.202, 0.159],
-        ),
+        all: [0.0197, 0.0212, 0.0164],
+        clear: [0.0050, 0.0215, 0.0130],
+        worst: [0.120, 0.202, 0.159],
     },
     // The render host's setting. The density far field gives each face the local mean of the
     // strands beyond 0.1, not the strands themselves: its per-face error is the scatter of
@@ -448,11 +416,9 @@ const FACE_ROWS: [FaceRow; 3] = [
         name: "F=256 host default",
         faces: 256,
         density: true,
-        bounds: face_bounds(
-            [0.0504, 0.1013, 0.0598],
-            [0.0458, 0.1053, 0.0872],
-            [0.290, 0.516, 0.420],
-        ),
+        all: [0.0504, 0.1013, 0.0598],
+        clear: [0.0458, 0.1053, 0.0872],
+        worst: [0.290, 0.516, 0.420],
     },
 ];
 
@@ -506,10 +472,7 @@ impl FaceRow {
     /// The classes whose bounds `e` exceeds.
     fn failures(&self, e: &[(f32, f32, f32); 3]) -> Vec<&'static str> {
         (0..3)
-            .filter(|&c| {
-                let b = &self.bounds[c];
-                e[c].0 > b.all || e[c].1 > b.clear || e[c].2 > b.worst
-            })
+            .filter(|&c| e[c].0 > self.all[c] || e[c].1 > self.clear[c] || e[c].2 > self.worst[c])
             .map(|c| CLASSES[c])
             .collect()
     }
@@ -592,10 +555,9 @@ fn face_visibility_matches_embree() {
     for r in &FACE_ROWS {
         let e = r.errors(&f.igloo, &r.options(), 0);
         for c in 0..3 {
-            let b = &r.bounds[c];
             eprintln!(
                 "{} {:>6}: per-face rms {:.4} (bound {}), clear faces {:.4} ({}), worst face {:.4} ({})",
-                r.name, CLASSES[c], e[c].0, b.all, e[c].1, b.clear, e[c].2, b.worst
+                r.name, CLASSES[c], e[c].0, r.all[c], e[c].1, r.clear[c], e[c].2, r.worst[c]
             );
         }
         if !r.failures(&e).is_empty() {

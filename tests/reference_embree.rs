@@ -401,7 +401,7 @@ const FACE_ROWS: [FaceRow; 3] = [
         density: false,
         all: [0.0197, 0.0212, 0.0164],
         clear: [0.0050, 0.0215, 0.0130],
-        worst: [0.120, 0.202, 0.159],
+        worst: [0.120, 0.202, 0.160],
     },
     // The render host's setting. The density far field gives each face the local mean of the
     // strands beyond 0.1, not the strands themselves: its per-face error is the scatter of

@@ -741,7 +741,8 @@ impl<'a> Query<'a> {
         // Embree as it was (600 points, F = 256, built-in and straight.hair) for 10% fewer
         // instructions, but moved coverage between neighbouring faces: the per-face error on
         // strand points' clear faces at F = 64 rose from 0.0068 to 0.0082
-        // (`tests/reference_embree.rs`, bound 0.008), and the same at three quarters.
+        // (`tests/reference_embree.rs`, bound 0.008), and the same at three quarters; at
+        // F = 256 from 0.0096 to 0.0174 (bound 0.013).
         let sublines = if opts.coverage == CoverageRule::Exact && opts.model == Model::Calibrated {
             ((width / (SUBLINE_SPACING * self.face_angle)).ceil() as usize).clamp(1, MAX_SUBLINES)
         } else {

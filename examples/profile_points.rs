@@ -14,7 +14,8 @@
 //! ```
 //!
 //! (defaults: 200 points, F = 256, all). callgrind then counts the instructions inside
-//! `Scene::visibility` alone, not the scene's preparation.
+//! `Scene::visibility` alone, not the scene's preparation. `IGLOO_SUBDIVISION=n` measures
+//! coverage on each face cut `n x n` (`Options::subdivision`).
 
 use glam::Vec3;
 use igloo::{
@@ -75,9 +76,18 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    let subdivision = match std::env::var("IGLOO_SUBDIVISION").map(|s| s.parse::<u32>()) {
+        Err(_) => 1,
+        Ok(Ok(n)) => n,
+        Ok(Err(e)) => {
+            eprintln!("profile_points: IGLOO_SUBDIVISION: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let opts = Options {
         density_beyond: Some(0.1),
         near_segments: Some(64),
+        subdivision,
         ..Options::default()
     };
     let (mut ws, mut out) = (Workspace::default(), vec![0.0; 2 * faces as usize]);

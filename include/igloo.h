@@ -138,6 +138,15 @@
 #define IGLOO_COUNT_HIDDEN_STRANDS 16
 
 /**
+ * Flag: with `subdivision` above 1 and `density_beyond` on, trace the density far field's
+ * cones per sub-face too (narrower cones, about `subdivision²` times the far field's cost).
+ * Closes most of the far field's darkening over clumped hair with gaps seen from a surface;
+ * over-darkens opaque hair seen from strand points. Without it the cones follow the layout's
+ * faces.
+ */
+#define IGLOO_FINE_CONES 32
+
+/**
  * The most strand vertices a scene holds (all strands together).
  */
 #define IGLOO_MAX_POINTS 268435456
@@ -297,7 +306,8 @@ typedef struct IglooVisibilityOptions {
   uint32_t size;
   /**
    * Bitwise OR of `IGLOO_STRAND_POINT`, `IGLOO_MODEL_PAPER`, `IGLOO_COVERAGE_EVEN`,
-   * `IGLOO_FIXED_FRAME`, `IGLOO_COUNT_HIDDEN_STRANDS`; unknown bits are invalid. Default 0.
+   * `IGLOO_FIXED_FRAME`, `IGLOO_COUNT_HIDDEN_STRANDS`, `IGLOO_FINE_CONES`; unknown bits are
+   * invalid. Default 0.
    */
   uint32_t flags;
   /**
@@ -354,6 +364,15 @@ typedef struct IglooVisibilityOptions {
    * 0 = off (the default); otherwise `density_beyond` must be on.
    */
   uint32_t near_segments;
+  /**
+   * Measure coverage on each face cut into `subdivision x subdivision` sub-faces of equal
+   * solid angle, and return each face's mean over them: strands that overlap inside a face
+   * are resolved instead of being taken as independent layers, while the output, the
+   * lighting and the shading keep the layout's face count. 1 to 4; 0 or 1 is off (the
+   * default 1). `face_count * subdivision²` must not pass the layouts' limit of 65,536
+   * faces. The paper model ignores it.
+   */
+  uint32_t subdivision;
 } IglooVisibilityOptions;
 
 /**
@@ -792,7 +811,8 @@ enum IglooStatus igloo_lighting_add_distant(struct IglooLighting *lighting,
  * Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
  * (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
  * `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
- * `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off).
+ * `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off),
+ * `subdivision = 1` (off).
  * NULL is a no-op. Thread-safe.
  *
  * # Safety

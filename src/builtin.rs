@@ -36,6 +36,17 @@ impl Default for BuiltinParams {
     }
 }
 
+impl BuiltinParams {
+    /// [`HairBallParams::curly`]'s hair on the sphere, over a ground below its lowest tips.
+    pub fn curly() -> Self {
+        BuiltinParams {
+            hair: HairBallParams::curly(),
+            ground: Some(-2.3),
+            ..Default::default()
+        }
+    }
+}
+
 impl BuiltinScene {
     /// Build the scene.
     pub fn new(params: &BuiltinParams) -> BuiltinScene {

@@ -112,6 +112,27 @@ pub struct Layout {
     /// Unit tangent-plane direction of each ring's sector boundary `j` (at `phi0 + j * 2pi/k`),
     /// indexed by the ring's first face plus `j`.
     boundaries: Vec<glam::Vec2>,
+    /// The nested finer layouts, made on first use: entry `n - 2` cuts every face `n x n`.
+    subdivisions: [std::sync::OnceLock<Box<Subdivision>>; MAX_SUBDIVISION as usize - 1],
+}
+
+/// The finest cut [`Layout::subdivision`] makes: each face into `4 x 4` sub-faces.
+pub const MAX_SUBDIVISION: u32 = 4;
+
+/// A layout nested in another: every face of the coarse layout cut into `n²` sub-faces of
+/// exactly equal solid angle, which lie inside it and tile it. A visibility query can measure
+/// coverage on the sub-faces and hand back the coarse faces' means
+/// ([`crate::Options::subdivision`]).
+#[derive(Clone, Debug)]
+pub struct Subdivision {
+    /// Sub-faces per face along each side, `n`.
+    pub n: u32,
+    /// The fine layout (`n²·F` faces).
+    pub layout: Layout,
+    /// The fine faces of coarse face `c`: `children[c * n² .. (c + 1) * n²]`.
+    pub children: Vec<u32>,
+    /// The coarse face each fine face lies in.
+    pub parent: Vec<u32>,
 }
 
 /// Parameters of a layout.
@@ -297,12 +318,33 @@ impl Layout {
     }
 
     fn from_rings(params: LayoutParams, ks: &[u32], cos_outer: &[f64]) -> Layout {
+        let phi0: Vec<f64> = ks
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| {
+                let jitter = unit_float(hash2(params.seed, i as u32)) as f64;
+                if k == 1 {
+                    0.0
+                } else {
+                    jitter * TAU / k as f64
+                }
+            })
+            .collect();
+        Self::from_ring_spec(params.construction, ks, cos_outer, &phi0)
+    }
+
+    /// A layout of rings with `ks[i]` faces each, outer boundary `cos_outer[i]` and start angle
+    /// `phi0[i]` (in `[0, 2π / ks[i])`).
+    fn from_ring_spec(
+        construction: Construction,
+        ks: &[u32],
+        cos_outer: &[f64],
+        phi0: &[f64],
+    ) -> Layout {
         let mut rings = Vec::with_capacity(ks.len());
         let mut first = 0u32;
         let mut cos_in = 1.0;
-        for (i, (&k, &c)) in ks.iter().zip(cos_outer).enumerate() {
-            let jitter = unit_float(hash2(params.seed, i as u32)) as f64;
-            let phi0 = if k == 1 { 0.0 } else { jitter * TAU / k as f64 };
+        for ((&k, &c), &phi0) in ks.iter().zip(cos_outer).zip(phi0) {
             rings.push(Ring {
                 faces: k,
                 first_face: first,
@@ -400,13 +442,83 @@ impl Layout {
             .collect();
         Layout {
             ring_table,
-            construction: params.construction,
+            construction,
             rings,
             radii_sq,
             radius_outer,
             faces,
             face_ring,
             boundaries,
+            subdivisions: Default::default(),
+        }
+    }
+
+    /// This layout with every face cut into `n x n` sub-faces (`n` in `2..=MAX_SUBDIVISION`),
+    /// made once and kept. A ring of `k` faces becomes `n` rings of `n·k` faces, split at equal
+    /// steps of `cos θ` and at its own sector lines and their `n`-ths, so each sub-face keeps
+    /// its face's shape; the one-face cap becomes a cap and `n - 1` rings of `3, 5, ...` faces
+    /// (ring `j` spans `j²/n²` to `(j+1)²/n²` of the cap's area). Every sub-face has solid
+    /// angle exactly `1/n²` of its face's.
+    pub fn subdivision(&self, n: u32) -> Result<&Subdivision, Error> {
+        if !(2..=MAX_SUBDIVISION).contains(&n) {
+            return Err(Error::invalid(format!(
+                "subdivision must be in 2..={MAX_SUBDIVISION}, got {n}"
+            )));
+        }
+        if self.face_count() as u64 * (n * n) as u64 > MAX_FACES as u64 {
+            return Err(Error::invalid(format!(
+                "{} faces cut {n} x {n} make more than {MAX_FACES} sub-faces",
+                self.face_count()
+            )));
+        }
+        Ok(self.subdivisions[n as usize - 2].get_or_init(|| Box::new(self.subdivide(n))))
+    }
+
+    fn subdivide(&self, n: u32) -> Subdivision {
+        let (mut ks, mut cos_outer, mut phi0) = (Vec::new(), Vec::new(), Vec::new());
+        for ring in &self.rings {
+            let (ci, co) = (ring.cos_inner, ring.cos_outer);
+            for j in 0..n {
+                let (k, c) = if ring.faces == 1 {
+                    // Ring j of a one-face ring: 2j + 1 sub-faces between the (j/n)² and
+                    // ((j+1)/n)² fractions of its area.
+                    let t = ((j + 1) * (j + 1)) as f64 / (n * n) as f64;
+                    (2 * j + 1, ci - (ci - co) * t)
+                } else {
+                    (ring.faces * n, ci - (ci - co) * (j + 1) as f64 / n as f64)
+                };
+                ks.push(k);
+                // The last sub-ring ends exactly where its ring does (the horizon's 0 too).
+                cos_outer.push(if j + 1 == n { co } else { c });
+                let sector = TAU / k as f64;
+                phi0.push(if k == 1 {
+                    0.0
+                } else {
+                    ring.phi0.rem_euclid(sector)
+                });
+            }
+        }
+        let layout = Self::from_ring_spec(self.construction, &ks, &cos_outer, &phi0);
+        // Each sub-face lies inside one face: the one its centre falls in.
+        let per = (n * n) as usize;
+        let mut children = vec![0u32; self.face_count() * per];
+        let mut filled = vec![0usize; self.face_count()];
+        let parent: Vec<u32> = layout
+            .faces()
+            .iter()
+            .map(|face| self.face_of_direction(face.direction) as u32)
+            .collect();
+        for (i, &p) in parent.iter().enumerate() {
+            let p = p as usize;
+            children[p * per + filled[p]] = i as u32;
+            filled[p] += 1;
+        }
+        debug_assert!(filled.iter().all(|&c| c == per), "unequal subdivision");
+        Subdivision {
+            n,
+            layout,
+            children,
+            parent,
         }
     }
 

@@ -45,7 +45,9 @@ pub mod shading;
 pub mod strands;
 pub mod visibility;
 
-pub use crate::igloo::{Construction, FaceGeometry, Layout, LayoutParams, Ring, MAX_FACES};
+pub use crate::igloo::{
+    Construction, FaceGeometry, Layout, LayoutParams, Ring, Subdivision, MAX_FACES, MAX_SUBDIVISION,
+};
 pub use builtin::{BuiltinParams, BuiltinScene};
 pub use lighting::{AreaLight, DistantLight, Emitter, Environment, EnvironmentMap, Lighting};
 pub use projection::Frame;

@@ -9,8 +9,8 @@ use crate::occluders::Occluders;
 use crate::projection::Frame;
 use crate::strands::Strands;
 use crate::visibility::{
-    check_query, end_flags, Options, PointKind, Query, Segment, ShadingPoint, Stats, Triangle,
-    Workspace,
+    check_query, distance_sq_to_segment, end_flags, Options, PointKind, Query, Segment,
+    ShadingPoint, Stats, Triangle, Workspace,
 };
 use crate::Error;
 use glam::Vec3;
@@ -175,7 +175,7 @@ impl Scene {
         ws: &mut Workspace,
         out: &mut [f32],
     ) -> Result<Stats, Error> {
-        let need = check_query(layout, &point, opts, out.len())?;
+        let (need, sub) = check_query(layout, &point, opts, out.len())?;
         let density = match (opts.density_beyond, &self.density) {
             (None, _) => None,
             (Some(r), Some(grid)) => Some((grid, r)),
@@ -212,7 +212,7 @@ impl Scene {
             behind,
             max_distance: opts.max_distance,
         };
-        let mut q = Query::new(layout, point, opts, occluders, ws);
+        let mut q = Query::new(layout, sub, point, opts, occluders, ws);
         // Whole nodes facing away are culled, as each of their triangles would be (unless the
         // point is behind a closed mesh, whose back faces then count).
         let away = |ni: usize, n: &Node| {
@@ -235,6 +235,19 @@ impl Scene {
             true
         });
         q.begin_strands();
+        // The strands whose capsule holds the point, before any segment is projected: the
+        // nodes' boxes hold their segments' capsules, so only those holding the point matter.
+        accel::walk(&self.segment_nodes, &mut stack, |_, n| {
+            if n.distance_sq(p) > 0.0 {
+                return false;
+            }
+            if n.is_leaf() {
+                for i in n.first as usize..(n.first + n.count) as usize {
+                    q.enclosing(&self.segments[i], self.segment_strand[i]);
+                }
+            }
+            true
+        });
 
         let far = opts
             .far_field
@@ -447,18 +460,6 @@ pub fn ambient_occlusion(layout: &Layout, point: ShadingPoint, visibility: &[f32
                 / (std::f32::consts::PI * std::f32::consts::PI)
         }
     }
-}
-
-/// Squared distance from `p` to the segment `a`-`b`.
-fn distance_sq_to_segment(p: Vec3, a: Vec3, b: Vec3) -> f32 {
-    let (ab, ap) = (b - a, p - a);
-    let l2 = ab.length_squared();
-    let t = if l2 > 0.0 {
-        (ap.dot(ab) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (ap - ab * t).length_squared()
 }
 
 /// Reorder `v` in place so that `v[i]` becomes the old `v[order[i]]` (`order` a permutation),

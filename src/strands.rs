@@ -164,8 +164,20 @@ impl Strands {
             let normal = Vec3::new(rxy * phi.cos(), rxy * phi.sin(), z);
             let mut pos = p.center + normal * p.radius;
             let mut dir = (normal + random_unit(h(2), h(3)) * 0.4).normalize();
+            // The coil winds about the path, across the root's normal (one frame per strand,
+            // so it never flips), from a hashed phase, and leaves the root where it is.
+            let phase = std::f32::consts::TAU * h(4);
+            let (u, v) = normal.any_orthonormal_pair();
+            let coil = |k: usize| {
+                let a = phase + std::f32::consts::TAU * p.coil_turns * k as f32 / segs as f32;
+                (u * (a.cos() - phase.cos()) + v * (a.sin() - phase.sin())) * p.coil_radius
+            };
             for k in 0..=segs {
-                out.points.push(pos);
+                out.points.push(if p.coil_radius > 0.0 {
+                    pos + coil(k)
+                } else {
+                    pos
+                });
                 // Taper towards the tip.
                 let t = k as f32 / segs as f32;
                 out.widths.push(p.width * (1.0 - 0.5 * t));
@@ -209,8 +221,32 @@ pub struct HairBallParams {
     pub curl: f32,
     /// Downward pull per segment (towards -y).
     pub gravity: f32,
+    /// Radius of the coil each strand winds in about its path (0: straight, the default).
+    pub coil_radius: f32,
+    /// Turns of that coil over a strand's length.
+    pub coil_turns: f32,
     /// Seed.
     pub seed: u32,
+}
+
+impl HairBallParams {
+    /// A ball of 3,000 long curly strands of 16 segments (coils of radius 0.06 in 3 turns,
+    /// 1.2 long, root width 0.012), opaque: a sparser, more structured hair than the default,
+    /// whose strands cross and shadow the ground in bands.
+    pub fn curly() -> Self {
+        HairBallParams {
+            strands: 3_000,
+            segments: 16,
+            length: 1.2,
+            width: 0.012,
+            opacity: 1.0,
+            curl: 0.08,
+            gravity: 0.05,
+            coil_radius: 0.06,
+            coil_turns: 3.0,
+            ..Default::default()
+        }
+    }
 }
 
 impl Default for HairBallParams {
@@ -225,6 +261,8 @@ impl Default for HairBallParams {
             opacity: 0.35,
             curl: 0.25,
             gravity: 0.03,
+            coil_radius: 0.0,
+            coil_turns: 0.0,
             seed: 1,
         }
     }

@@ -36,7 +36,7 @@
 use crate::coverage::{walk_segment, EdgeCoverage, Polygon};
 use crate::density::LANES;
 use crate::hash::{hash2, unit_float};
-use crate::igloo::Layout;
+use crate::igloo::{Layout, Subdivision};
 use crate::occluders::{ray_triangle, Occluders};
 use crate::projection::{clip_above, flip, project, Frame};
 use crate::Error;
@@ -224,6 +224,19 @@ pub struct Options {
     pub rotate_frame: bool,
     /// Do not count strand coverage behind an opaque triangle in the same face.
     pub occluders_hide_strands: bool,
+    /// Measure coverage on each face cut into `n x n` sub-faces
+    /// ([`Layout::subdivision`](crate::Layout::subdivision)) and return each face's mean over
+    /// them: segments, caps and triangles are projected onto the fine faces, where strands that
+    /// overlap in a face are resolved rather than taken as independent layers, while the far
+    /// field's cones, the lighting and the shading stay at the layout's own face count. `1`
+    /// (the default) is off; at most [`MAX_SUBDIVISION`](crate::igloo::MAX_SUBDIVISION). The
+    /// paper model ignores it (its `δV` is a decrease per face of the layout).
+    pub subdivision: u32,
+    /// With `subdivision`, trace the density far field's cones per sub-face too, each as wide
+    /// as a sub-face, and average their transmittance: a wide cone's `exp(-mean depth)` is
+    /// darker than the mean of `exp(-depth)` over clumped hair with gaps, and narrower cones
+    /// close most of that gap, at about `n²` times the far field's cost.
+    pub fine_cones: bool,
 }
 
 impl Default for Options {
@@ -240,6 +253,8 @@ impl Default for Options {
             seed: 0,
             rotate_frame: true,
             occluders_hide_strands: true,
+            subdivision: 1,
+            fine_cones: false,
         }
     }
 }
@@ -280,6 +295,13 @@ impl Options {
             if !(strength >= 0.0 && strength.is_finite()) {
                 return Err(Error::invalid("paper strength must be finite and >= 0"));
             }
+        }
+        if !(1..=crate::igloo::MAX_SUBDIVISION).contains(&self.subdivision) {
+            return Err(Error::invalid(format!(
+                "subdivision must be in 1..={}, got {}",
+                crate::igloo::MAX_SUBDIVISION,
+                self.subdivision
+            )));
         }
         Ok(())
     }
@@ -322,6 +344,8 @@ pub struct Workspace {
     pub(crate) near: std::collections::BinaryHeap<(u32, u32, u32)>,
     /// The density far field's cone steps for the current point.
     cone: crate::density::ConeSchedule,
+    /// Strands whose capsule holds the point (see [`Query::enclosing`]).
+    enclosing: Vec<u32>,
 }
 
 /// A triangle the query counts, in the point's local frame.
@@ -451,15 +475,29 @@ const SUBLINE_SPACING: f32 = 0.5;
 
 /// One visibility query in progress: feed it triangles first, then segments and clusters.
 pub(crate) struct Query<'a> {
+    /// The layout coverage is measured on: the caller's, or its subdivision.
     layout: &'a Layout,
+    /// The caller's layout, whose faces the far field traces and [`Query::finish`] returns.
+    out_layout: &'a Layout,
+    /// With [`Options::subdivision`]: the fine faces of each of `out_layout`'s.
+    sub: Option<&'a Subdivision>,
     opts: &'a Options,
     point: ShadingPoint,
     pub(crate) frame: Frame,
     occluders: Occluders<'a>,
     ws: &'a mut Workspace,
+    /// Faces per hemisphere of `layout` and of `out_layout`.
     faces: usize,
-    /// Angular size of a face (square root of its solid angle), in radians.
+    out_faces: usize,
+    /// Angular size of a face of `layout` (square root of its solid angle), in radians.
     face_angle: f32,
+    /// The same for `out_layout`.
+    out_face_angle: f32,
+    /// The far field's cones are traced per fine face (else per face of `out_layout`).
+    fine_cones: bool,
+    /// The transmittance every direction has through the strands whose capsule holds the
+    /// point.
+    enclosure: f32,
     /// Segments are clipped to this distance: the AO radius, or where the density far field
     /// takes over.
     clip_radius: f32,
@@ -467,32 +505,51 @@ pub(crate) struct Query<'a> {
 }
 
 impl<'a> Query<'a> {
+    /// A query on `layout`, measured on `sub`'s fine faces if given (as [`check_query`]
+    /// returns it).
     pub(crate) fn new(
         layout: &'a Layout,
+        sub: Option<&'a Subdivision>,
         point: ShadingPoint,
         opts: &'a Options,
         occluders: Occluders<'a>,
         ws: &'a mut Workspace,
     ) -> Self {
-        let faces = layout.face_count();
+        let out_layout = layout;
+        let layout = sub.map_or(layout, |s| &s.layout);
+        let (faces, out_faces) = (layout.face_count(), out_layout.face_count());
         let n = faces * point.hemispheres();
         let frame = Frame::new(point.position, point.axis, opts.seed, opts.rotate_frame);
-        for buf in [&mut ws.vis, &mut ws.cov, &mut ws.tri_cov, &mut ws.tau] {
+        for buf in [&mut ws.vis, &mut ws.cov, &mut ws.tri_cov] {
             buf.clear();
             buf.resize(n, 0.0);
         }
+        let fine_cones = sub.is_some() && opts.fine_cones;
+        ws.tau.clear();
+        ws.tau.resize(
+            if fine_cones { faces } else { out_faces } * point.hemispheres(),
+            0.0,
+        );
         ws.counted.clear();
         ws.mesh_slot.clear();
         ws.touched.clear();
+        ws.enclosing.clear();
+        let angle = |f: usize| (std::f32::consts::TAU / f as f32).sqrt();
         Query {
             layout,
+            out_layout,
+            sub,
             opts,
             point,
             frame,
             occluders,
             ws,
             faces,
-            face_angle: (std::f32::consts::TAU / faces as f32).sqrt(),
+            out_faces,
+            face_angle: angle(faces),
+            out_face_angle: angle(out_faces),
+            fine_cones,
+            enclosure: 1.0,
             clip_radius: opts
                 .max_distance
                 .min(opts.density_beyond.unwrap_or(f32::INFINITY)),
@@ -646,12 +703,11 @@ impl<'a> Query<'a> {
     }
 
     /// The least local depth below `z_max` at which the direction of tangent-plane point `m`
-    /// in face `f` meets a counted triangle, or `z_max` if none does; with `any`, 0 for any
+    /// in hemisphere `hemi` meets a counted triangle, or `z_max` if none does; with `any`, 0 for any
     /// hit. A few counted triangles are tested directly, more through the scene's hierarchy
     /// ([`Occluders::first_hit`]).
-    fn first_hit(&mut self, f: usize, m: Vec2, z_max: f32, any: bool) -> f32 {
+    fn first_hit(&mut self, hemi: usize, m: Vec2, z_max: f32, any: bool) -> f32 {
         let d = Vec3::new(m.x, m.y, 1.0);
-        let hemi = split_face(f, self.faces).0;
         if self.ws.counted.len() > DIRECT_RAYS {
             let d = self.frame.to_world(d, hemi);
             let mut stack = std::mem::take(&mut self.ws.ray_stack);
@@ -680,24 +736,53 @@ impl<'a> Query<'a> {
     /// Whether strand coverage at tangent-plane point `m`, depth `z`, in `face` lies behind an
     /// opaque triangle (asked only where the triangles cover the face in part).
     fn hidden(&mut self, face: usize, m: Vec2, z: f32) -> bool {
-        self.first_hit(face, m, z, true) < z
+        self.first_hit(split_face(face, self.faces).0, m, z, true) < z
+    }
+
+    /// §3's strand subsampling: the weight of a kept strand, or `None` if it is left out.
+    fn strand_weight(&self, strand: u32) -> Option<f32> {
+        let p = self.opts.strand_fraction;
+        if p >= 1.0 {
+            Some(1.0)
+        } else {
+            (unit_float(hash2(self.opts.seed ^ SALT_SUBSAMPLE, strand)) < p).then(|| 1.0 / p)
+        }
+    }
+
+    /// Offer a segment that may hold the point inside its capsule, before any segment is
+    /// added. A point inside another strand (strands of real hair cross and clump) sees that
+    /// strand's wall in every direction, once, as a ray leaving it does: every face is dimmed
+    /// by its opacity, and the strand's segments are not projected (from inside, the nearby
+    /// tube would fill about half the sphere, and only as far as the faces resolve it).
+    /// Returns whether it does. The calibrated model only.
+    pub(crate) fn enclosing(&mut self, seg: &Segment, strand: u32) -> bool {
+        if self.opts.model != Model::Calibrated
+            || self.own_strand() == Some(strand)
+            || !(distance_sq_to_segment(self.point.position, seg.p0, seg.p1)
+                < 0.25 * seg.width * seg.width)
+            || self.ws.enclosing.contains(&strand)
+        {
+            return false;
+        }
+        let Some(weight) = self.strand_weight(strand) else {
+            return false;
+        };
+        self.ws.enclosing.push(strand);
+        self.enclosure *= (1.0 - seg.opacity).max(0.0).powf(weight);
+        true
     }
 
     /// Add one strand segment. `strand` is its strand id, `id` a stable id of the segment
     /// itself (for the hashed selections), `ends` says which of its ends are strand ends
     /// ([`END_P0`], [`END_P1`]), whose round caps are seen too.
     pub(crate) fn segment(&mut self, seg: &Segment, strand: u32, id: u32, ends: u8) {
-        if self.own_strand() == Some(strand) {
+        if self.own_strand() == Some(strand) || self.ws.enclosing.contains(&strand) {
             return;
         }
         let opts = self.opts;
-        let mut weight = 1.0;
-        if opts.strand_fraction < 1.0 {
-            if unit_float(hash2(opts.seed ^ SALT_SUBSAMPLE, strand)) >= opts.strand_fraction {
-                return;
-            }
-            weight /= opts.strand_fraction;
-        }
+        let Some(mut weight) = self.strand_weight(strand) else {
+            return;
+        };
         let (mut a, mut b) = (self.local(seg.p0), self.local(seg.p1));
         let (end0, end1) = (a, b);
         if self.clip_radius.is_finite() {
@@ -913,7 +998,17 @@ impl<'a> Query<'a> {
                     }
                     self.ws.cov[f] += share;
                 }
-                Splat::Density => self.ws.tau[f] += share / self.solid_angle(f),
+                Splat::Density => {
+                    let (hemi, i) = split_face(f, self.faces);
+                    match self.sub.filter(|_| !self.fine_cones) {
+                        None => self.ws.tau[f] += share / self.solid_angle(f),
+                        Some(sub) => {
+                            let c = sub.parent[i] as usize;
+                            let omega = self.out_layout.faces()[c].solid_angle;
+                            self.ws.tau[hemi * self.out_faces + c] += share / omega;
+                        }
+                    }
+                }
                 Splat::Paper(dv) => self.ws.vis[f] -= dv / n as f32,
             }
         }
@@ -997,22 +1092,42 @@ impl<'a> Query<'a> {
         let x = self.point.position;
         let reach = self.opts.max_distance.min(grid.max_extent_from(x));
         let mut schedule = std::mem::take(&mut self.ws.cone);
-        grid.cone_schedule(x, from, reach, self.face_angle, CONE_STEP, &mut schedule);
+        let (cone_layout, cone_sub, angle) = if self.fine_cones {
+            (self.layout, None, self.face_angle)
+        } else {
+            (self.out_layout, self.sub, self.out_face_angle)
+        };
+        grid.cone_schedule(x, from, reach, angle, CONE_STEP, &mut schedule);
         // Faces are traced `LANES` at a time (see `optical_depths`); a last group short of
         // that is padded with lanes that add nothing.
         let mut lanes = Lanes::default();
+        let per_hemi = cone_layout.face_count();
         for hemi in 0..self.hemispheres() {
-            for (i, face) in self.layout.faces().iter().enumerate() {
-                let f = hemi * self.faces + i;
+            for (i, face) in cone_layout.faces().iter().enumerate() {
+                let f = hemi * per_hemi + i;
+                // The face's near-field visibility and triangle coverage: its sub-faces' means.
+                let (vis, tri_cov) = match cone_sub {
+                    None => (self.ws.vis[f], self.ws.tri_cov[f]),
+                    Some(sub) => {
+                        let per = (sub.n * sub.n) as usize;
+                        let base = hemi * self.faces;
+                        let (mut v, mut t) = (0.0, 0.0);
+                        for &c in &sub.children[i * per..(i + 1) * per] {
+                            v += self.ws.vis[base + c as usize];
+                            t += self.ws.tri_cov[base + c as usize];
+                        }
+                        (v / per as f32, t)
+                    }
+                };
                 // A face the near field leaves almost dark has little left to lose: at most
                 // CONE_SKIP of its solid angle (a tenth of the cones of the built-in scene).
-                if self.ws.vis[f] < CONE_SKIP {
+                if vis < CONE_SKIP {
                     continue;
                 }
                 let mut to = self.opts.max_distance;
-                if self.ws.tri_cov[f] > 0.0 {
+                if tri_cov > 0.0 {
                     let m = project(face.direction);
-                    to = to.min(self.occluder_distance(f, m));
+                    to = to.min(self.occluder_distance(hemi, m));
                 }
                 let v = self.frame.to_world(face.direction, hemi);
                 lanes.push(f, v, to);
@@ -1028,16 +1143,42 @@ impl<'a> Query<'a> {
         self.ws.cone = schedule;
     }
 
-    /// Distance along the direction of tangent-plane point `m` in `face` to the nearest
-    /// counted triangle (infinity if none).
-    fn occluder_distance(&mut self, face: usize, m: Vec2) -> f32 {
-        self.first_hit(face, m, f32::INFINITY, false) * Vec3::new(m.x, m.y, 1.0).length()
+    /// Distance along the direction of tangent-plane point `m` in hemisphere `hemi` to the
+    /// nearest counted triangle (infinity if none).
+    fn occluder_distance(&mut self, hemi: usize, m: Vec2) -> f32 {
+        self.first_hit(hemi, m, f32::INFINITY, false) * Vec3::new(m.x, m.y, 1.0).length()
     }
 
     /// Finish: write the per-face visibility into `out` (`F` values per hemisphere).
+    /// With a subdivision, each face's value is the mean of its sub-faces' near-field
+    /// visibility, times the far field's transmittance.
     pub(crate) fn finish(self, out: &mut [f32]) -> Stats {
-        for ((o, &v), &t) in out.iter_mut().zip(&self.ws.vis).zip(&self.ws.tau) {
-            let v = if t > 0.0 { v * (-t).exp() } else { v };
+        let ws = &*self.ws;
+        let through = |v: f32, t: f32| if t > 0.0 { v * (-t).exp() } else { v };
+        let value = |f: usize| -> f32 {
+            let Some(sub) = self.sub else {
+                return through(ws.vis[f], ws.tau[f]);
+            };
+            let (hemi, i) = split_face(f, self.out_faces);
+            let per = (sub.n * sub.n) as usize;
+            let base = hemi * self.faces;
+            let kids = sub.children[i * per..(i + 1) * per].iter();
+            if self.fine_cones {
+                let sum: f32 = kids
+                    .map(|&c| {
+                        let c = base + c as usize;
+                        through(ws.vis[c].clamp(0.0, 1.0), ws.tau[c])
+                    })
+                    .sum();
+                return sum / per as f32;
+            }
+            let sum: f32 = kids
+                .map(|&c| ws.vis[base + c as usize].clamp(0.0, 1.0))
+                .sum();
+            through(sum / per as f32, ws.tau[f])
+        };
+        for (f, o) in out.iter_mut().enumerate() {
+            let v = value(f) * self.enclosure;
             debug_assert!(!v.is_nan(), "NaN visibility");
             // A NaN (which no input should produce) comes out 0, never NaN.
             *o = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
@@ -1224,21 +1365,39 @@ fn closest_on_triangle(a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
     a + ab * (vb * denom) + ac * (vc * denom)
 }
 
-/// Check a query's point and options and that an output of `out_len` values holds its result;
-/// returns the number of values (`F` per hemisphere).
-pub(crate) fn check_query(
-    layout: &Layout,
+/// Squared distance from `p` to the segment `ab`.
+pub(crate) fn distance_sq_to_segment(p: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let (ab, ap) = (b - a, p - a);
+    let l2 = ab.length_squared();
+    let t = if l2 > 0.0 {
+        (ap.dot(ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (ap - ab * t).length_squared()
+}
+
+/// Checks a query's point and options and that an output of `out_len` values holds its
+/// result; returns the number of values (`F` per hemisphere), and the subdivision its coverage
+/// is measured on ([`Options::subdivision`]).
+pub(crate) fn check_query<'l>(
+    layout: &'l Layout,
     point: &ShadingPoint,
     opts: &Options,
     out_len: usize,
-) -> Result<usize, Error> {
+) -> Result<(usize, Option<&'l Subdivision>), Error> {
     point.validate()?;
     opts.validate()?;
     let need = layout.face_count() * point.hemispheres();
     if out_len < need {
         return Err(Error::BufferTooSmall { need, got: out_len });
     }
-    Ok(need)
+    // The paper model's `δV` is a decrease per face of the layout: it is not subdivided.
+    let sub = match (opts.subdivision, opts.model) {
+        (1, _) | (_, Model::Paper { .. }) => None,
+        (n, Model::Calibrated) => Some(layout.subdivision(n)?),
+    };
+    Ok((need, sub))
 }
 
 /// Per-face visibility at one point from the given segments and triangles, examining all of
@@ -1258,7 +1417,7 @@ pub fn visibility_brute_force(
     ws: &mut Workspace,
     out: &mut [f32],
 ) -> Result<Stats, Error> {
-    let need = check_query(layout, &point, opts, out.len())?;
+    let (need, sub) = check_query(layout, &point, opts, out.len())?;
     if let Some(s) = strands {
         if s.len() != segments.len() {
             return Err(Error::invalid("strand id count differs from segment count"));
@@ -1282,7 +1441,7 @@ pub fn visibility_brute_force(
         behind,
         max_distance: opts.max_distance,
     };
-    let mut q = Query::new(layout, point, opts, occluders, ws);
+    let mut q = Query::new(layout, sub, point, opts, occluders, ws);
     for (i, t) in triangles.iter().enumerate() {
         q.triangle(
             t,
@@ -1291,12 +1450,13 @@ pub fn visibility_brute_force(
         );
     }
     q.begin_strands();
+    let strand_of = |i: usize| strands.map_or(i as u32, |ids| ids[i]);
     for (i, s) in segments.iter().enumerate() {
-        let (strand, ends) = match strands {
-            Some(ids) => (ids[i], end_flags(ids, i)),
-            None => (i as u32, END_P0 | END_P1),
-        };
-        q.segment(s, strand, i as u32, ends);
+        q.enclosing(s, strand_of(i));
+    }
+    for (i, s) in segments.iter().enumerate() {
+        let ends = strands.map_or(END_P0 | END_P1, |ids| end_flags(ids, i));
+        q.segment(s, strand_of(i), i as u32, ends);
     }
     Ok(q.finish(&mut out[..need]))
 }

@@ -172,3 +172,59 @@ fn tangent_plane_lookup_matches_spherical_angles() {
         assert_eq!(mismatches, 0, "F={f} ({near_boundary} near boundaries)");
     }
 }
+
+/// A subdivision tiles each face with `n²` sub-faces of exactly a `1/n²` share of its solid
+/// angle, each inside it: every direction's sub-face has that direction's face as its parent.
+#[test]
+fn subdivision_nests_equal_sub_faces_in_each_face() {
+    for f in [1, 2, 7, 64, 256, 1024] {
+        for construction in [Construction::Exact, Construction::Paper] {
+            let l = Layout::new(LayoutParams {
+                construction,
+                ..LayoutParams::new(f)
+            })
+            .unwrap();
+            for n in 2..=igloo::MAX_SUBDIVISION {
+                if l.face_count() * (n * n) as usize > igloo::MAX_FACES as usize {
+                    assert!(l.subdivision(n).is_err());
+                    continue;
+                }
+                let sub = l.subdivision(n).unwrap();
+                let per = (n * n) as usize;
+                assert_eq!(sub.layout.face_count(), l.face_count() * per);
+                let mut seen = vec![0u32; sub.layout.face_count()];
+                for (c, face) in l.faces().iter().enumerate() {
+                    let kids = &sub.children[c * per..(c + 1) * per];
+                    let sum: f64 = kids
+                        .iter()
+                        .map(|&k| sub.layout.faces()[k as usize].solid_angle as f64)
+                        .sum();
+                    let want = face.solid_angle as f64;
+                    assert!(((sum - want) / want).abs() < 1e-5, "F={f} n={n} face {c}");
+                    for &k in kids {
+                        seen[k as usize] += 1;
+                        assert_eq!(sub.parent[k as usize] as usize, c);
+                        let got = sub.layout.faces()[k as usize].solid_angle as f64;
+                        assert!(((got * per as f64 - want) / want).abs() < 1e-5);
+                    }
+                }
+                assert!(seen.iter().all(|&s| s == 1), "F={f} n={n}: not a partition");
+                // Directions spread over the hemisphere: the parent of the sub-face holding
+                // each is the face holding it (the sub-faces lie inside their faces).
+                for i in 0..4000u32 {
+                    let z = 1.0 - (i as f32 + 0.5) / 4000.0;
+                    let a = i as f32 * 2.399_963;
+                    let r = (1.0 - z * z).sqrt();
+                    let d = Vec3::new(r * a.cos(), r * a.sin(), z);
+                    let fine = sub.layout.face_of_direction(d);
+                    assert_eq!(
+                        sub.parent[fine] as usize,
+                        l.face_of_direction(d),
+                        "F={f} n={n} direction {d}"
+                    );
+                }
+            }
+            assert!(l.subdivision(1).is_err() && l.subdivision(5).is_err());
+        }
+    }
+}

@@ -250,3 +250,39 @@ fn face_visibility_agrees_with_ray_tracing() {
     }
     eprintln!("worst per-face rms {worst_rms:.4}");
 }
+
+/// Points inside another strand's capsule (strands of real hair cross and clump): every ray
+/// leaves through that strand's wall once, which the tracer counts and igloo must too. On the
+/// test ball's strand points, each taken as a point of the next strand, so that it lies on
+/// the axis of its own segment's capsule.
+#[test]
+fn points_inside_other_strands_agree_with_ray_tracing() {
+    let s = setup(0.35, 32);
+    let inside: Vec<ShadingPoint> = s
+        .strand
+        .iter()
+        .map(|p| match p.kind {
+            igloo::PointKind::Strand { strand } => {
+                ShadingPoint::strand(p.position, p.axis, strand.map(|s| s + 1))
+            }
+            igloo::PointKind::Surface => *p,
+        })
+        .collect();
+    let want = reference_ao(&s.rt, &inside, 16_384);
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    for o in [
+        Options::default(),
+        Options {
+            density_beyond: Some(0.15),
+            ..Default::default()
+        },
+    ] {
+        let got = igloo_ao(&s.igloo, &l, &inside, &o);
+        let e = errors(&got, &want);
+        eprintln!(
+            "inside another strand, density {:?}: mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
+            o.density_beyond, e.mean_abs, e.bias, e.p99
+        );
+        assert!(e.mean_abs <= 0.01, "mean |err| {}", e.mean_abs);
+    }
+}

@@ -82,13 +82,24 @@ fn scene_without_aggregation_equals_brute_force() {
     let tris = ground();
     let scene = Scene::new(strands.clone(), tris.clone()).unwrap();
     let l = Layout::new(LayoutParams::new(256)).unwrap();
-    let (surf, strand) = points(&strands, 40);
+    let (surf, mut strand) = points(&strands, 40);
+    // Points inside another strand's capsule: on a segment's axis, taken as on the next strand.
+    strand.extend(strand.clone().iter().take(10).map(|p| match p.kind {
+        PointKind::Strand { strand: s } => {
+            ShadingPoint::strand(p.position, p.axis, s.map(|s| s + 1))
+        }
+        PointKind::Surface => *p,
+    }));
     let mut ws = Workspace::default();
     let (mut a, mut b) = (vec![0.0; 512], vec![0.0; 512]);
     for opts in [
         Options::default(),
         Options {
             max_distance: 0.7,
+            ..Default::default()
+        },
+        Options {
+            subdivision: 2,
             ..Default::default()
         },
     ] {

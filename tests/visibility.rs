@@ -682,3 +682,93 @@ fn triangles_without_area_hide_nothing() {
         assert!(out.iter().all(|&v| v == 1.0), "max_distance {max_distance}");
     }
 }
+
+/// A point inside another strand's capsule sees that strand's wall once in every direction,
+/// as a ray leaving it does: every face is dimmed by the strand's opacity, once for the whole
+/// strand however many of its segments hold the point or lie elsewhere, and other strands
+/// still count on top.
+#[test]
+fn point_inside_another_strand_sees_its_wall_everywhere() {
+    let l = layout(256);
+    let p = ShadingPoint::strand(Vec3::ZERO, Vec3::X, Some(7));
+    let (w, alpha) = (0.02, 0.4);
+    // Strand 0 runs through the point (two segments meeting at it, both holding it) and then
+    // far off to the side, where it would cover faces if it were projected.
+    let through = [
+        Segment {
+            p0: Vec3::new(0.0, -0.5, 0.003),
+            p1: Vec3::new(0.0, 0.0, 0.003),
+            width: w,
+            opacity: alpha,
+        },
+        Segment {
+            p0: Vec3::new(0.0, 0.0, 0.003),
+            p1: Vec3::new(0.0, 0.5, 0.003),
+            width: w,
+            opacity: alpha,
+        },
+        Segment {
+            p0: Vec3::new(0.0, 0.5, 0.003),
+            p1: Vec3::new(0.3, 0.5, 0.3),
+            width: w,
+            opacity: alpha,
+        },
+    ];
+    let ids = [0u32, 0, 0];
+    let run = |segs: &[Segment], ids: &[u32], o: &Options| {
+        let mut out = vec![0.0; 2 * l.face_count()];
+        visibility_brute_force(
+            &l,
+            p,
+            segs,
+            Some(ids),
+            &[],
+            o,
+            &mut Workspace::default(),
+            &mut out,
+        )
+        .unwrap();
+        out
+    };
+    for o in [
+        Options::default(),
+        Options {
+            subdivision: 2,
+            ..Default::default()
+        },
+    ] {
+        let v = run(&through, &ids, &o);
+        for (f, &x) in v.iter().enumerate() {
+            assert!((x - (1.0 - alpha)).abs() < 1e-6, "face {f}: {x}");
+        }
+        // Another strand nearby darkens the faces it covers below that.
+        let mut segs = through.to_vec();
+        segs.push(Segment {
+            p0: Vec3::new(0.05, -0.2, 0.1),
+            p1: Vec3::new(0.05, 0.2, 0.1),
+            width: w,
+            opacity: 1.0,
+        });
+        let v = run(&segs, &[0, 0, 0, 1], &o);
+        assert!(v.iter().all(|&x| x <= 1.0 - alpha + 1e-6));
+        assert!(
+            v.iter().any(|&x| x < 0.5 * (1.0 - alpha)),
+            "the other strand shows"
+        );
+    }
+    // Its own strand never counts, however close.
+    let own = ShadingPoint::strand(Vec3::ZERO, Vec3::Y, Some(0));
+    let mut out = vec![0.0; 2 * l.face_count()];
+    visibility_brute_force(
+        &l,
+        own,
+        &through,
+        Some(&ids),
+        &[],
+        &Options::default(),
+        &mut Workspace::default(),
+        &mut out,
+    )
+    .unwrap();
+    assert!(out.iter().all(|&x| x == 1.0));
+}

@@ -177,3 +177,55 @@ pub fn side_by_side(width: u32, height: u32, panels: &[&[[u8; 3]]]) -> (u32, Vec
     }
     (total, out)
 }
+
+/// Block statistics of a surface error image: `mean |mean error|` over `block x block` tiles
+/// (tiles with at least half their pixels on surfaces), and what the reference's own noise
+/// alone would give there (each pixel's Monte Carlo sigma `sqrt(v (1 - v) / rays)`, averaged
+/// over the tile's pixels, `sqrt(2 / π)` of it as a mean absolute value).
+pub struct Blocks {
+    /// Mean over tiles of the absolute mean difference.
+    pub error: f32,
+    /// The same for noise alone, expected.
+    pub noise: f32,
+    /// Tiles counted.
+    pub tiles: usize,
+}
+
+/// [`Blocks`] of `igloo - reference` over the pixels where `surface` holds.
+pub fn block_error(
+    width: u32,
+    height: u32,
+    block: u32,
+    igloo: &[Option<f32>],
+    reference: &[Option<f32>],
+    surface: &[bool],
+    rays: u32,
+) -> Blocks {
+    let (mut error, mut noise, mut tiles) = (0.0f64, 0.0f64, 0usize);
+    for by in 0..height / block {
+        for bx in 0..width / block {
+            let (mut d, mut var, mut n) = (0.0f64, 0.0f64, 0usize);
+            for y in by * block..(by + 1) * block {
+                for x in bx * block..(bx + 1) * block {
+                    let i = (y * width + x) as usize;
+                    if let (true, Some(a), Some(b)) = (surface[i], igloo[i], reference[i]) {
+                        d += (a - b) as f64;
+                        var += (b as f64 * (1.0 - b as f64)).max(0.0) / rays as f64;
+                        n += 1;
+                    }
+                }
+            }
+            if 2 * n >= (block * block) as usize {
+                error += (d / n as f64).abs();
+                noise += (2.0 / std::f64::consts::PI).sqrt() * var.sqrt() / n as f64;
+                tiles += 1;
+            }
+        }
+    }
+    let k = tiles.max(1) as f64;
+    Blocks {
+        error: (error / k) as f32,
+        noise: (noise / k) as f32,
+        tiles,
+    }
+}

@@ -65,8 +65,9 @@ usage: accuracy [options]
 
   --scene S            builtin (default: the render host's hair ball, 10,000 strands x 32
                        segments on a sphere over a ground), builtin-small (the tests' ball,
-                       2,000 x 16), or a scene file (.hair, .usda, ...; a ground plane is added
-                       below a file without meshes)
+                       2,000 x 16), curly (3,000 opaque coiled strands x 16), or a
+                       scene file (.hair, .usda, ...; a ground plane is added below a file
+                       without meshes)
   --points N           shading points, half on strands, half on surfaces (default 2000)
   --reference-rays N   Embree rays per point of the converged reference (default 4096)
   --faces LIST         igloo faces per hemisphere, comma-separated (default 64,128,256,512,1024)
@@ -79,6 +80,8 @@ usage: accuracy [options]
   --image WxH          size of the image comparison, or `off` (default 160x108)
   --image-rays N       Embree rays per pixel of the image's reference (default 1024)
   --hair-opacity A     strand opacity where the file gives none (built-in: 0.35)
+  --subdivision N      measure coverage on every face cut N x N, 1 to 4 (default 1: off)
+  --fine-cones on|off  with --subdivision, trace the far field per sub-face too (default off)
   --out DIR            where the images go (default target/accuracy)
   --cache DIR          where the reference is cached, or `off` (default target/accuracy-cache)
   --threads N          worker threads (default: all cores)";
@@ -107,8 +110,9 @@ const DISTANCE_SELECTION: f32 = 0.5;
 /// golden-section steps after a linear guess.
 const FIT_POINTS: usize = 48;
 const FIT_STEPS: usize = 4;
-/// Full scale of the difference image.
+/// Full scale of the difference images.
 const DIFFERENCE_SCALE: f32 = 0.05;
+const FINE_DIFFERENCE_SCALE: f32 = 0.01;
 /// The render host's default face count.
 const DEFAULT_FACES: u32 = 256;
 
@@ -218,6 +222,8 @@ struct Args {
     image: Option<(u32, u32)>,
     image_rays: u32,
     hair_opacity: Option<f32>,
+    subdivision: u32,
+    fine_cones: bool,
     out: PathBuf,
     cache: Option<PathBuf>,
     threads: Option<usize>,
@@ -236,6 +242,8 @@ impl Default for Args {
             image: Some((160, 108)),
             image_rays: 1024,
             hair_opacity: None,
+            subdivision: 1,
+            fine_cones: false,
             out: PathBuf::from("target/accuracy"),
             cache: Some(PathBuf::from("target/accuracy-cache")),
             threads: None,
@@ -289,7 +297,7 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             Some((f, v)) if f.starts_with("--") => (f.to_string(), Some(v.to_string())),
             _ => (arg.clone(), None),
         };
-        const FLAGS: [&str; 13] = [
+        const FLAGS: [&str; 15] = [
             "--scene",
             "--points",
             "--reference-rays",
@@ -300,6 +308,8 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             "--image",
             "--image-rays",
             "--hair-opacity",
+            "--subdivision",
+            "--fine-cones",
             "--out",
             "--cache",
             "--threads",
@@ -360,6 +370,16 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
                             "`--hair-opacity` takes a number in [0, 1], got `{value}`"
                         ))
                     }
+                }
+            }
+            "--subdivision" => {
+                a.subdivision = parse_count(&flag, &value, 1, igloo::MAX_SUBDIVISION)?
+            }
+            "--fine-cones" => {
+                a.fine_cones = match value.as_str() {
+                    "on" => true,
+                    "off" => false,
+                    _ => return Err(format!("`--fine-cones` takes on or off, got `{value}`")),
                 }
             }
             "--out" => a.out = PathBuf::from(value),
@@ -831,7 +851,11 @@ fn run(args: &Args) -> Result<(), String> {
         } else {
             (&pts[..], &want[..])
         };
-        let mut opts = v.options(subject.unit);
+        let mut opts = Options {
+            subdivision: args.subdivision,
+            fine_cones: args.fine_cones,
+            ..v.options(subject.unit)
+        };
         let mut strength = None;
         if *v == Variant::Paper {
             let s = fit_paper_strength(&igloo, layout, pts, want, subject.unit)?;
@@ -844,7 +868,14 @@ fn run(args: &Args) -> Result<(), String> {
         }
         let got = igloo_ao(&igloo, layout, pts, &opts)?;
         let row = Measured {
-            label: v.label(subject.unit, strength),
+            label: match args.subdivision {
+                1 => v.label(subject.unit, strength),
+                n => format!(
+                    "{}, coverage on {n}x{n} sub-faces{}",
+                    v.label(subject.unit, strength),
+                    if args.fine_cones { ", cones too" } else { "" }
+                ),
+            },
             faces: layout.face_count(),
             points: pts.len(),
             errors: class_errors(pts, &got.values, want),
@@ -868,7 +899,11 @@ fn run(args: &Args) -> Result<(), String> {
     print_table(&rows);
 
     // Equal error.
-    let default_opts = Variant::Density.options(subject.unit);
+    let default_opts = Options {
+        subdivision: args.subdivision,
+        fine_cones: args.fine_cones,
+        ..Variant::Density.options(subject.unit)
+    };
     let default_layout = Variant::Density.layout(DEFAULT_FACES)?;
     let default = match default_row {
         Some(i) => (rows[i].errors, rows[i].micros),
@@ -995,6 +1030,19 @@ fn run(args: &Args) -> Result<(), String> {
         image::write_png(&args.out.join("igloo.png"), w, h, &pa)?;
         image::write_png(&args.out.join("reference.png"), w, h, &pb)?;
         image::write_png(&args.out.join("difference.png"), w, h, &pd)?;
+        // Structure that a mean hides: the surfaces' bias, the error of 8x8 tiles (where the
+        // reference's noise averages away) and a heatmap at a finer scale.
+        let surface: Vec<bool> = pixels
+            .iter()
+            .map(|p| p.is_some_and(|p| p.kind == PointKind::Surface))
+            .collect();
+        let blocks = image::block_error(w, h, 8, &a, &b, &surface, args.image_rays);
+        let fine = image::difference_panel(&a, &b, FINE_DIFFERENCE_SCALE);
+        image::write_png(&args.out.join("difference_fine.png"), w, h, &fine)?;
+        println!(
+            "image surfaces: bias {:+.4}; 8x8 tiles ({}): mean |tile error| {:.4}, the reference's noise alone {:.4}; difference_fine.png at ±{FINE_DIFFERENCE_SCALE}",
+            e[0].bias, blocks.tiles, blocks.error, blocks.noise
+        );
         let (tw, all) = image::side_by_side(w, h, &[&pa, &pb, &pd]);
         image::write_png(&args.out.join("side_by_side.png"), tw, h, &all)?;
         println!(

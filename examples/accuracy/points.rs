@@ -13,6 +13,8 @@ pub enum SceneChoice {
     Builtin,
     /// The tests' smaller ball (2,000 strands x 16 segments of root width 0.012).
     BuiltinSmall,
+    /// The curly ball (3,000 coiled strands x 16 segments, opaque).
+    Curly,
     /// A scene file.
     File(PathBuf),
 }
@@ -23,6 +25,7 @@ impl SceneChoice {
         match value {
             "builtin" => SceneChoice::Builtin,
             "builtin-small" => SceneChoice::BuiltinSmall,
+            "curly" => SceneChoice::Curly,
             path => SceneChoice::File(PathBuf::from(path)),
         }
     }
@@ -68,6 +71,11 @@ pub fn load(choice: &SceneChoice, hair_opacity: Option<f32>) -> Result<Subject, 
             .description(),
             false,
         ),
+        SceneChoice::Curly => (
+            "curly ball (3,000 coiled strands x 16 segments)".to_string(),
+            BuiltinParams::curly().description(),
+            false,
+        ),
         SceneChoice::File(path) => (path.display().to_string(), load_file(path)?, true),
     };
     if let Some(a) = hair_opacity {
@@ -100,7 +108,7 @@ pub fn load(choice: &SceneChoice, hair_opacity: Option<f32>) -> Result<Subject, 
 fn load_file(path: &Path) -> Result<SceneDescription, String> {
     if !path.exists() {
         return Err(format!(
-            "`{}`: no such file (--scene takes builtin, builtin-small or a scene file)",
+            "`{}`: no such file (--scene takes builtin, builtin-small, curly or a scene file)",
             path.display()
         ));
     }

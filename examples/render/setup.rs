@@ -45,13 +45,14 @@ impl LightingChoice {
     }
 }
 
-/// The scene to render: the built-in one, or a file.
+/// The scene to render: the built-in one, the built-in curly ball (`curly`), or a file.
 pub fn load_scene(
     path: Option<&Path>,
     hair_opacity: Option<f32>,
 ) -> Result<SceneDescription, String> {
     let mut desc = match path {
         None => BuiltinParams::default().description(),
+        Some(p) if p == Path::new("curly") => BuiltinParams::curly().description(),
         Some(p) => io::load(p, &LoadLimits::default()).map_err(|e| e.to_string())?,
     };
     if let Some(a) = hair_opacity {

@@ -38,7 +38,8 @@ pub use lighting::{
 };
 pub use options::{
     igloo_visibility_options_default, IglooVisibilityOptions, IGLOO_COUNT_HIDDEN_STRANDS,
-    IGLOO_COVERAGE_EVEN, IGLOO_FIXED_FRAME, IGLOO_MODEL_PAPER, IGLOO_STRAND_POINT,
+    IGLOO_COVERAGE_EVEN, IGLOO_FINE_CONES, IGLOO_FIXED_FRAME, IGLOO_MODEL_PAPER,
+    IGLOO_STRAND_POINT,
 };
 pub use scene::{
     igloo_scene_free, igloo_scene_new, igloo_scene_segment_count, igloo_scene_triangle_count,

@@ -24,12 +24,19 @@ pub const IGLOO_FIXED_FRAME: u32 = 8;
 /// Flag: count strand coverage that lies behind an opaque triangle in the same face. Without it
 /// (the default) strands hidden behind a triangle do not darken that face twice.
 pub const IGLOO_COUNT_HIDDEN_STRANDS: u32 = 16;
+/// Flag: with `subdivision` above 1 and `density_beyond` on, trace the density far field's
+/// cones per sub-face too (narrower cones, about `subdivision²` times the far field's cost).
+/// Closes most of the far field's darkening over clumped hair with gaps seen from a surface;
+/// over-darkens opaque hair seen from strand points. Without it the cones follow the layout's
+/// faces.
+pub const IGLOO_FINE_CONES: u32 = 32;
 
 const KNOWN_FLAGS: u32 = IGLOO_STRAND_POINT
     | IGLOO_MODEL_PAPER
     | IGLOO_COVERAGE_EVEN
     | IGLOO_FIXED_FRAME
-    | IGLOO_COUNT_HIDDEN_STRANDS;
+    | IGLOO_COUNT_HIDDEN_STRANDS
+    | IGLOO_FINE_CONES;
 
 /// Options of a visibility query. Fill one with `igloo_visibility_options_default`, then change
 /// the fields you need; passing NULL instead means the defaults.
@@ -47,7 +54,8 @@ pub struct IglooVisibilityOptions {
     /// `sizeof(IglooVisibilityOptions)`.
     pub size: u32,
     /// Bitwise OR of `IGLOO_STRAND_POINT`, `IGLOO_MODEL_PAPER`, `IGLOO_COVERAGE_EVEN`,
-    /// `IGLOO_FIXED_FRAME`, `IGLOO_COUNT_HIDDEN_STRANDS`; unknown bits are invalid. Default 0.
+    /// `IGLOO_FIXED_FRAME`, `IGLOO_COUNT_HIDDEN_STRANDS`, `IGLOO_FINE_CONES`; unknown bits are
+    /// invalid. Default 0.
     pub flags: u32,
     /// The paper model's strength `s` per unit opacity, width and length (used with
     /// `IGLOO_MODEL_PAPER`); finite and >= 0. Default 1.
@@ -87,14 +95,23 @@ pub struct IglooVisibilityOptions {
     /// own strand, and for a surface point segments wholly below its horizon, do not count.
     /// 0 = off (the default); otherwise `density_beyond` must be on.
     pub near_segments: u32,
+    /// Measure coverage on each face cut into `subdivision x subdivision` sub-faces of equal
+    /// solid angle, and return each face's mean over them: strands that overlap inside a face
+    /// are resolved instead of being taken as independent layers, while the output, the
+    /// lighting and the shading keep the layout's face count. 1 to 4; 0 or 1 is off (the
+    /// default 1). `face_count * subdivision²` must not pass the layouts' limit of 65,536
+    /// faces. The paper model ignores it.
+    pub subdivision: u32,
 }
 
 /// The `size` values this library accepts, oldest first. A new field appends a new entry.
-const KNOWN_SIZES: [usize; 3] = [
+const KNOWN_SIZES: [usize; 4] = [
     // Before `density_beyond`.
     std::mem::offset_of!(IglooVisibilityOptions, density_beyond),
     // Before `near_segments`.
     std::mem::offset_of!(IglooVisibilityOptions, near_segments),
+    // Before `subdivision`.
+    std::mem::offset_of!(IglooVisibilityOptions, subdivision),
     size_of::<IglooVisibilityOptions>(),
 ];
 
@@ -111,6 +128,7 @@ impl Default for IglooVisibilityOptions {
             seed: 0,
             density_beyond: 0.0,
             near_segments: 0,
+            subdivision: 1,
         }
     }
 }
@@ -118,7 +136,8 @@ impl Default for IglooVisibilityOptions {
 /// Writes the default options to `*out`: `size = sizeof(IglooVisibilityOptions)`, no flags
 /// (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
 /// `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
-/// `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off).
+/// `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off),
+/// `subdivision = 1` (off).
 /// NULL is a no-op. Thread-safe.
 ///
 /// # Safety
@@ -206,6 +225,8 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
         seed: o.seed,
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
+        subdivision: o.subdivision.max(1),
+        fine_cones: o.flags & IGLOO_FINE_CONES != 0,
     };
     options.validate()?;
     Ok(Query {
@@ -231,7 +252,7 @@ mod tests {
 
     #[test]
     fn sizes_and_flags_are_checked() {
-        for size in [0u32, 4, 31, 33, 44, 1 << 20] {
+        for size in [0u32, 4, 31, 33, 48, 1 << 20] {
             let o = IglooVisibilityOptions {
                 size,
                 ..Default::default()
@@ -239,11 +260,34 @@ mod tests {
             // SAFETY: `read` rejects the size before reading past the first field.
             assert!(unsafe { read(&o) }.is_err(), "size {size}");
         }
+        for (flags, subdivision) in [(1 << 6, 1), (0, 5), (0, u32::MAX)] {
+            let o = IglooVisibilityOptions {
+                flags,
+                subdivision,
+                ..Default::default()
+            };
+            // SAFETY: `o` is readable in full.
+            assert!(
+                unsafe { read(&o) }.is_err(),
+                "flags {flags:#x} subdivision {subdivision}"
+            );
+        }
+        // 0 and 1 are both off; the flag and a subdivision reach the core.
         let o = IglooVisibilityOptions {
-            flags: 1 << 5,
+            flags: IGLOO_FINE_CONES,
+            subdivision: 0,
             ..Default::default()
         };
-        assert!(unsafe { read(&o) }.is_err());
+        // SAFETY: `o` is readable in full.
+        assert_eq!(unsafe { read(&o) }.unwrap().options.subdivision, 1);
+        let o = IglooVisibilityOptions {
+            flags: IGLOO_FINE_CONES,
+            subdivision: 3,
+            ..Default::default()
+        };
+        // SAFETY: `o` is readable in full.
+        let q = unsafe { read(&o) }.unwrap().options;
+        assert_eq!((q.subdivision, q.fine_cones), (3, true));
     }
 
     #[test]
@@ -266,5 +310,16 @@ mod tests {
         let q = unsafe { read(&o) }.unwrap();
         assert_eq!(q.options.density_beyond, Some(0.5));
         assert_eq!(q.options.near_segments, None);
+        let o = IglooVisibilityOptions {
+            size: std::mem::offset_of!(IglooVisibilityOptions, subdivision) as u32,
+            near_segments: 7,
+            density_beyond: 0.5,
+            subdivision: 99, // beyond the caller's size: never read
+            ..Default::default()
+        };
+        // SAFETY: `o` is readable in full.
+        let q = unsafe { read(&o) }.unwrap();
+        assert_eq!(q.options.near_segments, Some(7));
+        assert_eq!(q.options.subdivision, 1);
     }
 }

@@ -263,6 +263,13 @@ fn reference(
         seed: o.seed,
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
+        // The caller's struct holds `subdivision` only at the newest size.
+        subdivision: if o.size as usize == std::mem::size_of_val(o) {
+            o.subdivision.max(1)
+        } else {
+            1
+        },
+        fine_cones: o.flags & IGLOO_FINE_CONES != 0,
     };
     let mut out = vec![SENTINEL_F32; need];
     let mut ws = igloo::Workspace::default();

@@ -219,7 +219,7 @@ impl<'a> Input<'a> {
         o.flags = if self.u8() % 16 == 0 {
             self.u32()
         } else {
-            u32::from(self.u8() & 0x1f)
+            u32::from(self.u8() & 0x3f)
         };
         o.paper_strength = self.float_in(0.0, 4.0);
         o.strand_fraction = match self.u8() % 4 {
@@ -247,6 +247,11 @@ impl<'a> Input<'a> {
             0 => self.below(64),
             1 => self.u32(),
             _ => 0,
+        };
+        o.subdivision = match self.u8() % 8 {
+            0 => self.below(6),
+            1 => self.u32(),
+            _ => 1,
         };
         Some(o)
     }

@@ -268,6 +268,7 @@ static void test_options_default(void) {
     CHECK(o.seed == 0);
     CHECK(o.density_beyond == 0.0f);
     CHECK(o.near_segments == 0);
+    CHECK(o.subdivision == 1);
     igloo_visibility_options_default(NULL); /* a no-op */
     passed++;
 }
@@ -384,10 +385,10 @@ static void test_visibility_results(void) {
 
     /* Every flag works, alone and together, and keeps values in [0, 1]. */
     {
-        const uint32_t flags[5] = {IGLOO_MODEL_PAPER, IGLOO_COVERAGE_EVEN, IGLOO_FIXED_FRAME,
-                                   IGLOO_COUNT_HIDDEN_STRANDS,
+        const uint32_t flags[6] = {IGLOO_MODEL_PAPER, IGLOO_COVERAGE_EVEN, IGLOO_FIXED_FRAME,
+                                   IGLOO_COUNT_HIDDEN_STRANDS, IGLOO_FINE_CONES,
                                    IGLOO_MODEL_PAPER | IGLOO_COVERAGE_EVEN | IGLOO_FIXED_FRAME};
-        for (i = 0; i < 5; i++) {
+        for (i = 0; i < 6; i++) {
             igloo_visibility_options_default(&o);
             o.flags = flags[i];
             fill_outputs();
@@ -604,6 +605,33 @@ static void test_visibility_errors(void) {
         o.flags = UINT32_MAX;
         VIS_FAILS(igloo_visibility(layout64, origin, up, &seg, 1, &o, out_vis, out_dir, F),
                   IGLOO_ERROR_INVALID_ARGUMENT);
+        /* Sub-faces: 0 and 1 are off, 2 to 4 measure coverage finer, more is refused. */
+        {
+            const uint32_t bad[3] = {5, 1000, UINT32_MAX};
+            float plain[F];
+            igloo_visibility_options_default(&o);
+            EXPECT(igloo_visibility(layout64, origin, up, tuft_segments, TUFT_SEGMENTS, &o, plain,
+                                    NULL, F),
+                   IGLOO_OK);
+            o.subdivision = 0;
+            EXPECT(igloo_visibility(layout64, origin, up, tuft_segments, TUFT_SEGMENTS, &o,
+                                    out_vis, NULL, F),
+                   IGLOO_OK);
+            CHECK(memcmp(plain, out_vis, sizeof plain) == 0);
+            for (i = 2; i <= 4; i++) {
+                o.subdivision = (uint32_t)i;
+                fill_outputs();
+                EXPECT(igloo_visibility(layout64, origin, up, tuft_segments, TUFT_SEGMENTS, &o,
+                                        out_vis, out_dir, F),
+                       IGLOO_OK);
+                CHECK(visibility_written(F));
+            }
+            for (i = 0; i < 3; i++) {
+                o.subdivision = bad[i];
+                VIS_FAILS(igloo_visibility(layout64, origin, up, &seg, 1, &o, out_vis, out_dir, F),
+                          IGLOO_ERROR_INVALID_ARGUMENT);
+            }
+        }
     }
 
     /* A failure leaves a message; the next success clears it. */

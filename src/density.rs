@@ -316,7 +316,7 @@ impl DensityGrid {
     pub fn optical_depth(&self, x: Vec3, v: Vec3, t1: f32, schedule: &ConeSchedule) -> f32 {
         let mut t = [0.0; LANES];
         t[0] = t1;
-        self.optical_depths(x, [v; LANES], t, schedule)[0]
+        self.optical_depths(x, [v; LANES], t, [0.5; LANES], schedule)[0]
     }
 
     /// [`DensityGrid::optical_depth`] along `LANES` directions from the same point at once,
@@ -324,13 +324,21 @@ impl DensityGrid {
     /// is taken for four of them in SIMD lanes, and each lane's result is bit for bit what it
     /// would be alone (a step outside a lane's range adds exactly zero to it). A lane with
     /// `t1 <= 0` is padding: it adds nothing and costs nothing more.
+    ///
+    /// Lane `i` samples each step at the fraction `at[i]` of its length (`0.5`: its middle, as
+    /// [`DensityGrid::optical_depth`] does). Steps are about a voxel long and read one voxel
+    /// each, so the depth of one cone wavers with where its samples fall among the voxels; a
+    /// sampling position of its own per face keeps those wavers apart, where one shared by
+    /// every cone of a point adds them up, and they show as bands on a ground.
     pub fn optical_depths(
         &self,
         x: Vec3,
         v: [Vec3; LANES],
         t1: [f32; LANES],
+        at: [f32; LANES],
         schedule: &ConeSchedule,
     ) -> [f32; LANES] {
+        let at = Vec4::from_array(at).clamp(Vec4::ZERO, Vec4::ONE);
         // Clip each lane to the grid's box first. Inside it every level's voxel coordinates
         // are in range (each level covers at least level 0's box), up to rounding, which the
         // clamp absorbs.
@@ -393,7 +401,7 @@ impl DensityGrid {
             for &(t, full, corr) in &steps[first..stop] {
                 let a = enter.max(Vec4::splat(t));
                 let b = exit.min(Vec4::splat(t + full)).max(a);
-                let mid = 0.5 * (a + b);
+                let mid = a + (b - a) * at;
                 let cx = voxel_of(o.x + dx * mid, max.x);
                 let cy = voxel_of(o.y + dy * mid, max.y);
                 let cz = voxel_of(o.z + dz * mid, max.z);
@@ -767,7 +775,7 @@ mod tests {
                 1 => f32::INFINITY,
                 _ => 1.5 * next(),
             });
-            let together = grid.optical_depths(x, v, t1, &s);
+            let together = grid.optical_depths(x, v, t1, [0.5; LANES], &s);
             for i in 0..LANES {
                 let alone = grid.optical_depth(x, v[i], t1[i], &s);
                 assert_eq!(together[i].to_bits(), alone.to_bits(), "{:?} {:?}", v, t1);

@@ -446,6 +446,7 @@ pub(crate) fn end_flags(strands: &[u32], i: usize) -> u8 {
 }
 const SALT_SUBSAMPLE: u32 = 0x5eed_0001;
 const SALT_DISTANCE: u32 = 0x5eed_0002;
+const SALT_CONE: u32 = 0x5eed_0003;
 /// Where a splatted disc's solid angle goes.
 #[derive(Clone, Copy)]
 enum Splat {
@@ -1130,7 +1131,10 @@ impl<'a> Query<'a> {
                     to = to.min(self.occluder_distance(hemi, m));
                 }
                 let v = self.frame.to_world(face.direction, hemi);
-                lanes.push(f, v, to);
+                // Each face samples its steps at a place of its own, hashed from its index (the
+                // frame's hashed turn already varies which direction a face index takes).
+                let at = ((hash2(self.opts.seed ^ SALT_CONE, f as u32) & 3) as f32 + 0.5) * 0.25;
+                lanes.push(f, v, to, at);
                 self.stats.cones += 1;
                 if lanes.n == LANES {
                     lanes.trace(grid, x, &schedule, &mut self.ws.tau);
@@ -1205,12 +1209,15 @@ struct Lanes {
     face: [usize; LANES],
     dir: [Vec3; LANES],
     to: [f32; LANES],
+    /// Where in each step the lane samples (see `DensityGrid::optical_depths`).
+    at: [f32; LANES],
     n: usize,
 }
 
 impl Lanes {
-    fn push(&mut self, face: usize, dir: Vec3, to: f32) {
-        (self.face[self.n], self.dir[self.n], self.to[self.n]) = (face, dir, to);
+    fn push(&mut self, face: usize, dir: Vec3, to: f32, at: f32) {
+        let n = self.n;
+        (self.face[n], self.dir[n], self.to[n], self.at[n]) = (face, dir, to, at);
         self.n += 1;
     }
 
@@ -1226,7 +1233,7 @@ impl Lanes {
         for i in self.n..LANES {
             (self.dir[i], self.to[i]) = (self.dir[0], 0.0);
         }
-        let depth = grid.optical_depths(x, self.dir, self.to, schedule);
+        let depth = grid.optical_depths(x, self.dir, self.to, self.at, schedule);
         for (&f, d) in self.face.iter().zip(depth).take(self.n) {
             tau[f] += d;
         }

@@ -54,6 +54,10 @@ usage: render [options]
                      denser hair the density far field starts nearer (default 64; `off`)
   --far-field K      far field from BVH clusters smaller than K faces, used when --density
                      is off; `off` disables it (default off)
+  --subdivision N    measure coverage on every face cut N x N (1 to 4; default 1, off):
+                     finer strand coverage at the lighting and shading cost of --faces
+  --fine-cones on|off  with --subdivision and --density: one far-field cone per sub-face
+                     (helps clumped hair over a ground, darkens opaque hair; default off)
   --threads N        worker threads (default: all cores)
   --out PATH         output image, .png (sRGB, 8 bit) or .exr (linear float RGBA);
                      repeatable (default igloo.png)";
@@ -101,6 +105,8 @@ struct Args {
     far_field: Option<f32>,
     density: Option<f32>,
     near: Option<u32>,
+    subdivision: u32,
+    fine_cones: bool,
     threads: Option<usize>,
     outs: Vec<PathBuf>,
 }
@@ -122,6 +128,8 @@ impl Default for Args {
             far_field: None,
             density: Some(0.1),
             near: Some(NEAR_SEGMENTS),
+            subdivision: 1,
+            fine_cones: false,
             threads: None,
             outs: Vec::new(),
         }
@@ -162,6 +170,8 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
             "--far-field",
             "--density",
             "--near",
+            "--subdivision",
+            "--fine-cones",
             "--threads",
             "--out",
         ];
@@ -215,6 +225,16 @@ fn parse_args(args: impl IntoIterator<Item = String>) -> Result<Command, String>
                     None
                 } else {
                     Some(parse_count(&flag, &value, 1, 1 << 20)?)
+                }
+            }
+            "--subdivision" => {
+                a.subdivision = parse_count(&flag, &value, 1, igloo::MAX_SUBDIVISION)?
+            }
+            "--fine-cones" => {
+                a.fine_cones = match value.as_str() {
+                    "on" => true,
+                    "off" => false,
+                    _ => return Err(format!("`--fine-cones` takes on or off, got `{value}`")),
                 }
             }
             "--out" => a.outs.push(output::parse_out(&value)?),
@@ -424,6 +444,8 @@ impl Renderer {
             far_field: args.far_field,
             density_beyond: args.density.map(|d| d * unit),
             near_segments: args.near.filter(|_| args.density.is_some()),
+            subdivision: args.subdivision,
+            fine_cones: args.fine_cones,
             ..Default::default()
         };
         Ok(Renderer {
@@ -949,6 +971,9 @@ mod tests {
             &["--density", "inf"],
             &["--near", "0"],
             &["--near", "-1"],
+            &["--subdivision", "0"],
+            &["--subdivision", "5"],
+            &["--fine-cones", "yes"],
             &["--threads", "0"],
             &["--out", "a.pfm"],
             &["--out", "png"],

@@ -37,6 +37,14 @@ impl Default for BuiltinParams {
 }
 
 impl BuiltinParams {
+    /// [`HairBallParams::fur`] on the sphere, over the default ground.
+    pub fn fur() -> Self {
+        BuiltinParams {
+            hair: HairBallParams::fur(),
+            ..Default::default()
+        }
+    }
+
     /// [`HairBallParams::curly`]'s hair on the sphere, over a ground below its lowest tips.
     pub fn curly() -> Self {
         BuiltinParams {

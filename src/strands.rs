@@ -230,6 +230,21 @@ pub struct HairBallParams {
 }
 
 impl HairBallParams {
+    /// Fur: 100,000 short strands of 4 segments (0.15 long, root width 0.004, opacity 0.5),
+    /// nearly straight: a dense, thin coat.
+    pub fn fur() -> Self {
+        HairBallParams {
+            strands: 100_000,
+            segments: 4,
+            length: 0.15,
+            width: 0.004,
+            opacity: 0.5,
+            curl: 0.1,
+            gravity: 0.0,
+            ..Default::default()
+        }
+    }
+
     /// A ball of 3,000 long curly strands of 16 segments (coils of radius 0.06 in 3 turns,
     /// 1.2 long, root width 0.012), opaque: a sparser, more structured hair than the default,
     /// whose strands cross and shadow the ground in bands.

@@ -15,6 +15,8 @@ pub enum SceneChoice {
     BuiltinSmall,
     /// The curly ball (3,000 coiled strands x 16 segments, opaque).
     Curly,
+    /// Fur (100,000 short strands x 4 segments).
+    Fur,
     /// A scene file.
     File(PathBuf),
 }
@@ -26,6 +28,7 @@ impl SceneChoice {
             "builtin" => SceneChoice::Builtin,
             "builtin-small" => SceneChoice::BuiltinSmall,
             "curly" => SceneChoice::Curly,
+            "fur" => SceneChoice::Fur,
             path => SceneChoice::File(PathBuf::from(path)),
         }
     }
@@ -76,6 +79,11 @@ pub fn load(choice: &SceneChoice, hair_opacity: Option<f32>) -> Result<Subject, 
             BuiltinParams::curly().description(),
             false,
         ),
+        SceneChoice::Fur => (
+            "fur (100,000 strands x 4 segments)".to_string(),
+            BuiltinParams::fur().description(),
+            false,
+        ),
         SceneChoice::File(path) => (path.display().to_string(), load_file(path)?, true),
     };
     if let Some(a) = hair_opacity {
@@ -108,7 +116,7 @@ pub fn load(choice: &SceneChoice, hair_opacity: Option<f32>) -> Result<Subject, 
 fn load_file(path: &Path) -> Result<SceneDescription, String> {
     if !path.exists() {
         return Err(format!(
-            "`{}`: no such file (--scene takes builtin, builtin-small, curly or a scene file)",
+            "`{}`: no such file (--scene takes builtin, builtin-small, curly, fur or a scene file)",
             path.display()
         ));
     }

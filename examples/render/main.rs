@@ -34,7 +34,8 @@ usage: render [options]
 
   --scene PATH       .usd/.usda/.usdc, .gltf/.glb, .hair or .obj (default: the built-in
                      hair ball: 10,000 strands x 32 segments on a sphere over a ground), or
-                     `curly` for the built-in curly ball (3,000 coiled opaque strands x 16)
+                     `curly` for the built-in curly ball (3,000 coiled opaque strands x 16),
+                     `fur` for built-in fur (100,000 strands x 4)
   --camera NAME      the file's camera of this name (default: its first, else one framing
                      the hair)
   --width W          image width in pixels (default 720)

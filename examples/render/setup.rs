@@ -45,7 +45,8 @@ impl LightingChoice {
     }
 }
 
-/// The scene to render: the built-in one, the built-in curly ball (`curly`), or a file.
+/// The scene to render: the built-in one, the built-in curly ball (`curly`) or fur (`fur`),
+/// or a file.
 pub fn load_scene(
     path: Option<&Path>,
     hair_opacity: Option<f32>,
@@ -53,6 +54,7 @@ pub fn load_scene(
     let mut desc = match path {
         None => BuiltinParams::default().description(),
         Some(p) if p == Path::new("curly") => BuiltinParams::curly().description(),
+        Some(p) if p == Path::new("fur") => BuiltinParams::fur().description(),
         Some(p) => io::load(p, &LoadLimits::default()).map_err(|e| e.to_string())?,
     };
     if let Some(a) = hair_opacity {

@@ -5,7 +5,8 @@
 //!    area light, whole process, at 1 and 4 samples per pixel; the same with
 //!    `--estimator embree` at the ray count that matches igloo's AO error in figure 2;
 //! 2. the equal-error speed-up over Embree (the accuracy harness's comparison, run as a
-//!    subprocess) on the built-in scene and on `straight.hair` over a ground plane;
+//!    subprocess) on the built-in scene, `straight.hair` over a ground plane, the curly ball
+//!    and the fur;
 //! 3. cost per shading point as the hair grows from 1,000 to 100,000 strands (fixed points),
 //!    and points per second with 1 and 2 worker threads;
 //! 4. peak resident memory of a prepared 100,000-strand scene against its raw segment data.
@@ -118,7 +119,7 @@ fn straight_hair(tools: &Tools) -> Option<PathBuf> {
     .find(|p| p.exists())
 }
 
-/// Figure 2, on both scenes; returns the rows and the built-in scene's result.
+/// Figure 2, on each scene; returns the rows and the built-in scene's result.
 fn equal_error_rows(tools: &Tools, s: &Settings) -> (Vec<Row>, Option<EqualError>) {
     let mut rows = Vec::new();
     let mut builtin = None;
@@ -131,6 +132,14 @@ fn equal_error_rows(tools: &Tools, s: &Settings) -> (Vec<Row>, Option<EqualError
         (
             "straight.hair over a ground plane (as the accuracy harness adds it)".to_string(),
             straight.map(|p| p.to_string_lossy().into_owned()),
+        ),
+        (
+            "curly ball (3,000 opaque coiled strands x 16 segments)".to_string(),
+            Some("curly".to_string()),
+        ),
+        (
+            "fur (100,000 strands x 4 segments)".to_string(),
+            Some("fur".to_string()),
         ),
     ];
     for (i, (name, scene)) in scenes.into_iter().enumerate() {

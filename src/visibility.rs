@@ -704,9 +704,9 @@ impl<'a> Query<'a> {
     }
 
     /// The least local depth below `z_max` at which the direction of tangent-plane point `m`
-    /// in hemisphere `hemi` meets a counted triangle, or `z_max` if none does; with `any`, 0 for any
-    /// hit. A few counted triangles are tested directly, more through the scene's hierarchy
-    /// ([`Occluders::first_hit`]).
+    /// in hemisphere `hemi` meets a counted triangle, or `z_max` if none does; with `any`, 0
+    /// for any hit. A few counted triangles are tested directly, more through the scene's
+    /// hierarchy ([`Occluders::first_hit`]).
     fn first_hit(&mut self, hemi: usize, m: Vec2, z_max: f32, any: bool) -> f32 {
         let d = Vec3::new(m.x, m.y, 1.0);
         if self.ws.counted.len() > DIRECT_RAYS {
@@ -754,23 +754,22 @@ impl<'a> Query<'a> {
     /// added. A point inside another strand (strands of real hair cross and clump) sees that
     /// strand's wall in every direction, once, as a ray leaving it does: every face is dimmed
     /// by its opacity, and the strand's segments are not projected (from inside, the nearby
-    /// tube would fill about half the sphere, and only as far as the faces resolve it).
-    /// Returns whether it does. The calibrated model only.
-    pub(crate) fn enclosing(&mut self, seg: &Segment, strand: u32) -> bool {
+    /// tube would fill about half the sphere, and only as far as the faces resolve it). The
+    /// calibrated model only. (The far fields, made once per scene, still hold the strand's
+    /// distant part.)
+    pub(crate) fn enclosing(&mut self, seg: &Segment, strand: u32) {
         if self.opts.model != Model::Calibrated
             || self.own_strand() == Some(strand)
             || !(distance_sq_to_segment(self.point.position, seg.p0, seg.p1)
                 < 0.25 * seg.width * seg.width)
             || self.ws.enclosing.contains(&strand)
         {
-            return false;
+            return;
         }
-        let Some(weight) = self.strand_weight(strand) else {
-            return false;
-        };
-        self.ws.enclosing.push(strand);
-        self.enclosure *= (1.0 - seg.opacity).max(0.0).powf(weight);
-        true
+        if let Some(weight) = self.strand_weight(strand) {
+            self.ws.enclosing.push(strand);
+            self.enclosure *= (1.0 - seg.opacity).max(0.0).powf(weight);
+        }
     }
 
     /// Add one strand segment. `strand` is its strand id, `id` a stable id of the segment
@@ -1131,8 +1130,9 @@ impl<'a> Query<'a> {
                     to = to.min(self.occluder_distance(hemi, m));
                 }
                 let v = self.frame.to_world(face.direction, hemi);
-                // Each face samples its steps at a place of its own, hashed from its index (the
-                // frame's hashed turn already varies which direction a face index takes).
+                // Each face samples its steps in a quarter of their length of its own, hashed
+                // from its index (the frame's hashed turn already varies which direction a
+                // face index takes), so that the cones' voxel aliasing does not add up.
                 let at = ((hash2(self.opts.seed ^ SALT_CONE, f as u32) & 3) as f32 + 0.5) * 0.25;
                 lanes.push(f, v, to, at);
                 self.stats.cones += 1;

@@ -1,7 +1,7 @@
 //! igloo against an independent ray tracer: ambient occlusion and per-face visibility at
-//! surface points (ground, head) and strand points of a hair ball, compared with a converged
-//! Monte Carlo estimate that traces capsules and triangles (examples/render/trace.rs, which
-//! shares no code with the library).
+//! surface points (ground, head) and strand points of a hair ball, of the curly ball, and at
+//! points inside other strands, compared with a converged Monte Carlo estimate that traces
+//! capsules and triangles (examples/render/trace.rs, which shares no code with the library).
 
 #[path = "../examples/render/trace.rs"]
 mod trace;
@@ -24,17 +24,27 @@ struct Setup {
 }
 
 fn setup(opacity: f32, points: usize) -> Setup {
-    let built = BuiltinScene::new(&BuiltinParams {
-        hair: HairBallParams {
-            strands: 2000,
-            segments: 16,
-            width: 0.012,
-            opacity,
-            ..Default::default()
+    setup_with(
+        &BuiltinParams {
+            hair: HairBallParams {
+                strands: 2000,
+                segments: 16,
+                width: 0.012,
+                opacity,
+                ..Default::default()
+            },
+            sphere_rings: 24,
+            ground: Some(-1.9),
         },
-        sphere_rings: 24,
-        ground: Some(-1.9),
-    });
+        points,
+    )
+}
+
+/// The scene of `params` in both, with `points` shading points per class: on the ground (a
+/// disc of radius 2.2 under the ball), on the head, on strands (at segment midpoints).
+fn setup_with(params: &BuiltinParams, points: usize) -> Setup {
+    let built = BuiltinScene::new(params);
+    let y = params.ground.expect("a ground");
     let segs: Vec<(u32, Segment)> = built.strands.segments().collect();
     let rt = RtScene::new(
         segs.iter()
@@ -57,7 +67,7 @@ fn setup(opacity: f32, points: usize) -> Setup {
         .map(|i| {
             let r = 2.2 * ((i as f32 + 0.5) / points as f32).sqrt();
             let a = i as f32 * golden;
-            ShadingPoint::surface(Vec3::new(r * a.cos(), -1.9 + 1e-4, r * a.sin()), Vec3::Y)
+            ShadingPoint::surface(Vec3::new(r * a.cos(), y + 1e-4, r * a.sin()), Vec3::Y)
         })
         .collect();
     let head = (0..points)
@@ -284,5 +294,40 @@ fn points_inside_other_strands_agree_with_ray_tracing() {
             o.density_beyond, e.mean_abs, e.bias, e.p99
         );
         assert!(e.mean_abs <= 0.01, "mean |err| {}", e.mean_abs);
+    }
+}
+
+/// The curly ball (`BuiltinParams::curly`: 3,000 opaque coiled strands), a sparser and more
+/// structured hair than the test ball, at the render host's default far field: the AO within
+/// bounds set from measurement (measured x 1.25 + 0.0005, rounded up; the measured figures are
+/// beside each).
+#[test]
+fn curly_ball_agrees_with_ray_tracing() {
+    let s = setup_with(&BuiltinParams::curly(), 48);
+    let rays = 16_384;
+    let l = Layout::new(LayoutParams::new(256)).unwrap();
+    let scene = s.igloo.with_density(128);
+    let o = Options {
+        density_beyond: Some(0.1),
+        near_segments: Some(64),
+        ..Default::default()
+    };
+    for (name, pts, max) in [
+        ("ground", &s.ground, 0.0035), // 0.0024
+        ("head", &s.head, 0.0067),     // 0.0049
+        ("strand", &s.strand, 0.0047), // 0.0033
+    ] {
+        let want = reference_ao(&s.rt, pts, rays);
+        let got = igloo_ao(&scene, &l, pts, &o);
+        let e = errors(&got, &want);
+        eprintln!(
+            "curly {name:>6}: mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
+            e.mean_abs, e.bias, e.p99
+        );
+        assert!(
+            e.mean_abs <= max,
+            "curly {name}: mean |err| {} > {max}",
+            e.mean_abs
+        );
     }
 }

@@ -135,6 +135,15 @@ pub struct Subdivision {
     pub parent: Vec<u32>,
 }
 
+impl Subdivision {
+    /// The fine faces of coarse face `face`.
+    #[inline]
+    pub fn children_of(&self, face: usize) -> &[u32] {
+        let per = (self.n * self.n) as usize;
+        &self.children[face * per..(face + 1) * per]
+    }
+}
+
 /// Parameters of a layout.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LayoutParams {

@@ -1109,14 +1109,14 @@ impl<'a> Query<'a> {
                 let (vis, tri_cov) = match cone_sub {
                     None => (self.ws.vis[f], self.ws.tri_cov[f]),
                     Some(sub) => {
-                        let per = (sub.n * sub.n) as usize;
                         let base = hemi * self.faces;
+                        let kids = sub.children_of(i);
                         let (mut v, mut t) = (0.0, 0.0);
-                        for &c in &sub.children[i * per..(i + 1) * per] {
+                        for &c in kids {
                             v += self.ws.vis[base + c as usize];
                             t += self.ws.tri_cov[base + c as usize];
                         }
-                        (v / per as f32, t)
+                        (v / kids.len() as f32, t)
                     }
                 };
                 // A face the near field leaves almost dark has little left to lose: at most
@@ -1164,22 +1164,20 @@ impl<'a> Query<'a> {
                 return through(ws.vis[f], ws.tau[f]);
             };
             let (hemi, i) = split_face(f, self.out_faces);
-            let per = (sub.n * sub.n) as usize;
-            let base = hemi * self.faces;
-            let kids = sub.children[i * per..(i + 1) * per].iter();
+            let kids = sub.children_of(i);
+            let fine = kids.iter().map(|&c| hemi * self.faces + c as usize);
+            let mean = |sum: f32| sum / kids.len() as f32;
             if self.fine_cones {
-                let sum: f32 = kids
-                    .map(|&c| {
-                        let c = base + c as usize;
-                        through(ws.vis[c].clamp(0.0, 1.0), ws.tau[c])
-                    })
-                    .sum();
-                return sum / per as f32;
+                mean(
+                    fine.map(|c| through(ws.vis[c].clamp(0.0, 1.0), ws.tau[c]))
+                        .sum(),
+                )
+            } else {
+                through(
+                    mean(fine.map(|c| ws.vis[c].clamp(0.0, 1.0)).sum()),
+                    ws.tau[f],
+                )
             }
-            let sum: f32 = kids
-                .map(|&c| ws.vis[base + c as usize].clamp(0.0, 1.0))
-                .sum();
-            through(sum / per as f32, ws.tau[f])
         };
         for (f, o) in out.iter_mut().enumerate() {
             let v = value(f) * self.enclosure;

@@ -194,7 +194,7 @@ fn subdivision_nests_equal_sub_faces_in_each_face() {
                 assert_eq!(sub.layout.face_count(), l.face_count() * per);
                 let mut seen = vec![0u32; sub.layout.face_count()];
                 for (c, face) in l.faces().iter().enumerate() {
-                    let kids = &sub.children[c * per..(c + 1) * per];
+                    let kids = sub.children_of(c);
                     let sum: f64 = kids
                         .iter()
                         .map(|&k| sub.layout.faces()[k as usize].solid_angle as f64)

@@ -128,6 +128,22 @@ struct Errors {
     p99: f32,
 }
 
+/// Print the AO error of `got` against `want` under `label`, and assert its mean is within
+/// `max`.
+fn assert_ao_within(label: &str, got: &[f32], want: &[f32], max: f32) {
+    let e = errors(got, want);
+    let mean_ref = want.iter().sum::<f32>() / want.len() as f32;
+    eprintln!(
+        "{label}: mean AO {mean_ref:.3}, mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
+        e.mean_abs, e.bias, e.p99
+    );
+    assert!(
+        e.mean_abs <= max,
+        "{label}: mean |err| {} > {max}",
+        e.mean_abs
+    );
+}
+
 fn errors(got: &[f32], want: &[f32]) -> Errors {
     let mut d: Vec<f32> = got.iter().zip(want).map(|(a, b)| a - b).collect();
     let n = d.len() as f32;
@@ -184,17 +200,8 @@ fn ambient_occlusion_agrees_with_ray_tracing() {
                     max
                 };
                 let got = igloo_ao(&s.igloo, &l, pts, &o);
-                let e = errors(&got, want);
-                let mean_ref = want.iter().sum::<f32>() / want.len() as f32;
-                eprintln!(
-                    "opacity {opacity} F={f} density {far:?} {name:>6}: mean AO {mean_ref:.3}, mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
-                    e.mean_abs, e.bias, e.p99
-                );
-                assert!(
-                    e.mean_abs <= max,
-                    "opacity {opacity} F={f} {name}: mean |err| {} > {max}",
-                    e.mean_abs
-                );
+                let label = format!("opacity {opacity} F={f} density {far:?} {name:>6}");
+                assert_ao_within(&label, &got, want, max);
             }
         }
     }
@@ -288,12 +295,8 @@ fn points_inside_other_strands_agree_with_ray_tracing() {
         },
     ] {
         let got = igloo_ao(&s.igloo, &l, &inside, &o);
-        let e = errors(&got, &want);
-        eprintln!(
-            "inside another strand, density {:?}: mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
-            o.density_beyond, e.mean_abs, e.bias, e.p99
-        );
-        assert!(e.mean_abs <= 0.01, "mean |err| {}", e.mean_abs);
+        let label = format!("inside another strand, density {:?}", o.density_beyond);
+        assert_ao_within(&label, &got, &want, 0.01);
     }
 }
 
@@ -319,15 +322,6 @@ fn curly_ball_agrees_with_ray_tracing() {
     ] {
         let want = reference_ao(&s.rt, pts, rays);
         let got = igloo_ao(&scene, &l, pts, &o);
-        let e = errors(&got, &want);
-        eprintln!(
-            "curly {name:>6}: mean |err| {:.4}, bias {:+.4}, p99 {:.4}",
-            e.mean_abs, e.bias, e.p99
-        );
-        assert!(
-            e.mean_abs <= max,
-            "curly {name}: mean |err| {} > {max}",
-            e.mean_abs
-        );
+        assert_ao_within(&format!("curly {name:>6}"), &got, &want, max);
     }
 }

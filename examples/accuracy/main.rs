@@ -66,8 +66,8 @@ usage: accuracy [options]
   --scene S            builtin (default: the render host's hair ball, 10,000 strands x 32
                        segments on a sphere over a ground), builtin-small (the tests' ball,
                        2,000 x 16), curly (3,000 opaque coiled strands x 16), fur
-                       (100,000 x 4), or a scene file (.hair, .usda, ...; a ground plane is added below a file
-                       without meshes)
+                       (100,000 x 4), or a scene file (.hair, .usda, ...; a ground plane
+                       is added below a file without meshes)
   --points N           shading points, half on strands, half on surfaces (default 2000)
   --reference-rays N   Embree rays per point of the converged reference (default 4096)
   --faces LIST         igloo faces per hemisphere, comma-separated (default 64,128,256,512,1024)

@@ -1,4 +1,4 @@
-//! The headline figures (issue 7), igloo and Embree side by side, measured in one run, printed
+//! The headline figures, igloo and Embree side by side, measured in one run, printed
 //! as one table:
 //!
 //! 1. the render host on the built-in scene (10,000 strands x 32 segments) under one white
@@ -473,7 +473,7 @@ fn run(s: &Settings) -> Result<(), String> {
     }
     let load_end = report::load_average();
     println!();
-    println!("headline benchmark (issue 7), started {started}");
+    println!("headline benchmark, started {started}");
     println!("machine: {}", report::machine());
     println!(
         "revision: {}; worker threads: {}",

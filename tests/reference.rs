@@ -158,10 +158,9 @@ fn errors(got: &[f32], want: &[f32]) -> Errors {
     }
 }
 
-/// Thresholds: the targets of the reference issue (F = 1024: surface 0.004, strand 0.01;
-/// F = 256: 0.01 and 0.02), except surface points under opaque hair at F = 1024, where igloo
-/// measures 0.0056 (a brightening bias that comes from the strands within 0.05 of the head,
-/// i.e. the root region: see the note of issue 2) and the bound is 0.008.
+/// Thresholds: F = 1024, surface 0.004 and strand 0.01; F = 256, 0.01 and 0.02; except surface
+/// points under opaque hair at F = 1024, where igloo measures 0.0056 (a brightening bias that
+/// comes from the strands within 0.05 of the head, the root region) and the bound is 0.008.
 /// The reference's own noise (16k Sobol rays per point, 48 points) is below 0.002.
 #[test]
 fn ambient_occlusion_agrees_with_ray_tracing() {

@@ -1,4 +1,4 @@
-//! Accuracy harness (issue 6): how close igloo's noise-free visibility comes to ray tracing,
+//! Accuracy harness: how close igloo's noise-free visibility comes to ray tracing,
 //! in numbers, against a converged Embree reference on the same shading points.
 //!
 //! ```text

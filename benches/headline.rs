@@ -10,15 +10,24 @@
 //!    and the fur;
 //! 3. cost per shading point as the hair grows from 1,000 to 100,000 strands (fixed points),
 //!    and points per second with 1 and 2 worker threads;
-//! 4. peak resident memory of a prepared 100,000-strand scene against its raw segment data.
+//! 4. peak resident memory of a prepared 100,000-strand scene against its raw segment data;
+//! 5. whole 16-spp images (320x240) of the built-in ball (AO, area light, an HDR map), the
+//!    curly ball and straight.hair against converged Embree images with the same primary
+//!    samples: igloo through its cache and with a query per sample, and the Embree estimator
+//!    at 4, 16 and 64 rays a sample, with Embree's time at the cache's error. The converged
+//!    images are kept under the target directory and rendered again only when their command
+//!    changes (the first run renders them: about 15 minutes each at 320x240 on 2 cores).
 //!
 //! Run: `cargo bench --bench headline --features embree` (the paper's 720x486 and 2,000
-//! accuracy points; about two hours on a busy 2-core machine) or add `-- --quick` (180x122,
-//! extrapolated to 720x486; 300 points; 10 to 16 minutes there). `--only
-//! render,equal,scaling,memory` runs some of the figures. The bench builds the render and
+//! accuracy points; about two hours on a busy 2-core machine, and the references) or add
+//! `-- --quick` (180x122, extrapolated to 720x486; 300 points; images at 120x90; 10 to 16
+//! minutes there, and the references). `--only render,equal,scaling,memory,images` runs some
+//! of the figures. The bench builds the render and
 //! accuracy examples itself (`cargo build --release --features embree`) into its own target
 //! directory; `--no-build` skips that.
 
+#[path = "headline/images.rs"]
+mod images;
 #[path = "headline/memory.rs"]
 mod memory;
 #[path = "headline/process.rs"]
@@ -41,7 +50,10 @@ const EMBREE_RAYS: u32 = 256;
 /// The hair sizes of figure 3 and the size of figure 4.
 const STRAND_COUNTS: [u32; 3] = [1_000, 10_000, 100_000];
 const MEMORY_STRANDS: u32 = 100_000;
-const FIGURES: [&str; 4] = ["render", "equal", "scaling", "memory"];
+const FIGURES: [&str; 5] = ["render", "equal", "scaling", "memory", "images"];
+/// Figure 5's image size, and with `--quick`.
+const IMAGE_SIZE: (u32, u32) = (320, 240);
+const QUICK_IMAGE_SIZE: (u32, u32) = (120, 90);
 
 struct Settings {
     quick: bool,
@@ -427,7 +439,7 @@ fn run(s: &Settings) -> Result<(), String> {
     let started = report::now_utc();
     let load_start = report::load_average();
     let tools = Tools::locate()?;
-    if s.build && (s.runs("render") || s.runs("equal")) {
+    if s.build && (s.runs("render") || s.runs("equal") || s.runs("images")) {
         tools.build_examples()?;
     }
     let mut rows = Vec::new();
@@ -455,6 +467,17 @@ fn run(s: &Settings) -> Result<(), String> {
     }
     if s.runs("memory") {
         rows.push(memory_row());
+    }
+    if s.runs("images") {
+        let size = if s.quick {
+            QUICK_IMAGE_SIZE
+        } else {
+            IMAGE_SIZE
+        };
+        let env = tools.root.join("../shared/data/hdri/StinsonBeach.hdr");
+        for case in images::cases(straight_hair(&tools), env.exists().then_some(env)) {
+            rows.extend(images::rows(&tools, &case, size));
+        }
     }
     let load_end = report::load_average();
     println!();

@@ -226,14 +226,18 @@ typedef enum IglooStatus {
 /**
  * A cache of lit visibility over one scene, layout, lighting and set of visibility options.
  *
- * Records lie at points fixed on each primitive: along each strand, evenly spaced by arc
- * length; on each triangle, on a barycentric lattice. A strand sample blends the two records
- * it lies between and evaluates its material toward the eye over the records' bins of faces;
- * a surface sample interpolates the three records of its lattice cell. The spacing is the
- * caller's, per sample (typically the pixel's footprint at the sample's distance, times a
- * few along strands), rounded down to a power of two. A record depends only on where it lies,
- * never on which sample asked first, so results are the same for any thread count and call
- * order, bit for bit.
+ * Strand records lie along each strand, spaced evenly by arc length; a strand sample reads
+ * one of the two around it, picked with its weight by a hash of the sample (`segment`, `u`),
+ * so that a pixel's samples blend them. With `strand_contrast` above 0 they lie first on a
+ * world-space lattice, each at the strand point nearest its vertex, and a sample reads one
+ * corner of its lattice cell, picked by the corner's trilinear weight, unless the cell's 8
+ * records differ by more than `strand_contrast`. Either way it evaluates its material toward
+ * the eye, about its own tangent, over the record's bins of faces. Surface records lie on each triangle's barycentric lattice; a
+ * surface sample interpolates the three records of its lattice cell. The spacing is the
+ * caller's, per sample (typically a few times the pixel's footprint at the sample's
+ * distance), rounded down to a power of two. A record depends only on where it lies, never
+ * on which sample asked first, so results are the same for any thread count and call order,
+ * bit for bit.
  *
  * Opaque. Create with `igloo_cache_new`, release with `igloo_cache_free`. Thread-safe: any
  * number of threads may query one cache at once (records are filled as they are first
@@ -291,8 +295,9 @@ typedef struct IglooScene IglooScene;
 typedef struct IglooCacheOptions {
   /**
    * At most this many bins per ring of faces in a strand record (1 or more; default 4):
-   * what a strand sample's material is evaluated over. Kajiya-Kay needs only 1 (its lobes
-   * depend on the angle from the strand alone); the fiber's azimuthal lobes want more.
+   * what a strand sample's material is evaluated over, each bin as one direction. A
+   * record's rings lie about the tangent of its own strand point, not the sample's, so
+   * every lobe wants more than 1.
    */
   uint32_t azimuth_bins;
   /**
@@ -311,6 +316,15 @@ typedef struct IglooCacheOptions {
    * which it refines (0 or more; default 0.2).
    */
   float contrast;
+  /**
+   * The difference between the 8 lattice records around a strand sample, as a fraction of
+   * the brightest, past which it reads records along its own strand instead (0 or more;
+   * default 0: always along the strand, never the lattice; infinity: always the lattice).
+   * The lattice's records are shared by every strand near them (several times faster on
+   * fur and sparse hair a few pixels a strand), but at the surface of dense hair the light
+   * falls off within a few strands' widths and a neighbour's record is not the sample's.
+   */
+  float strand_contrast;
 } IglooCacheOptions;
 
 /**
@@ -476,6 +490,25 @@ typedef struct IglooMaterial {
 } IglooMaterial;
 
 /**
+ * One bin of a strand sample's light (`igloo_cache_strand_light`): a run of adjacent faces
+ * of one ring, as one direction.
+ */
+typedef struct IglooLightBin {
+  /**
+   * World-space unit direction from the sample towards the light, the bin's centre.
+   */
+  struct IglooVec3 direction;
+  /**
+   * The bin's solid angle, steradians.
+   */
+  float solid_angle;
+  /**
+   * The mean radiance arriving through the bin, its visibility folded in, linear RGB.
+   */
+  struct IglooVec3 radiance;
+} IglooLightBin;
+
+/**
  * What a cache holds and how often it was asked (`igloo_cache_stats`).
  */
 typedef struct IglooCacheStats {
@@ -488,7 +521,8 @@ typedef struct IglooCacheStats {
    */
   uint64_t bytes;
   /**
-   * Record reads by samples (a strand sample reads 2, a surface sample 3).
+   * Record reads by samples (a strand sample reads 1, or 9 with a finite `strand_contrast`
+   * above 0; a surface sample 3, and 3 more per refinement).
    */
   uint64_t lookups;
   /**
@@ -643,7 +677,7 @@ void igloo_cache_options_default(struct IglooCacheOptions *out);
  * Returns `IGLOO_ERROR_NULL_POINTER` for a NULL `scene`, `layout`, `lighting` or
  * `out_cache`; `IGLOO_ERROR_INVALID_ARGUMENT` for bad options (`IGLOO_STRAND_POINT` set:
  * the cache knows which samples are strands), `azimuth_bins` 0, `refine` above 8, a
- * negative or NaN `contrast`, or a
+ * negative or NaN `contrast` or `strand_contrast`, or a
  * `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
  * Thread-safe.
  *
@@ -689,6 +723,48 @@ enum IglooStatus igloo_cache_shade_strand(const struct IglooCache *cache,
                                           const struct IglooMaterial *material,
                                           struct IglooVec3 view,
                                           struct IglooVec3 *out_radiance);
+
+/**
+ * The number of bins `igloo_cache_strand_light` writes (the same for every sample), into
+ * `*out_len`.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` for a NULL `cache` or `out_len`. Thread-safe.
+ *
+ * # Safety
+ * `cache` must be NULL or live; `out_len` NULL or writable.
+ */
+enum IglooStatus igloo_cache_strand_light_len(const struct IglooCache *cache,
+                                              size_t *out_len);
+
+/**
+ * The light arriving at a strand sample, from the cache, for hosts that shade strands with
+ * their own BSDF: the bins of the record the sample reads (as `igloo_cache_shade_strand`
+ * would), each a direction, a solid angle and the mean radiance through it. A host's
+ * outgoing radiance is the sum over bins of `f(direction, view) * radiance * solid_angle`,
+ * with `f` its scattering function and cosine term; `igloo_cache_shade_strand` is that sum
+ * for the fiber and Kajiya-Kay.
+ *
+ * - `segment`, `u`, `spacing`: as for `igloo_cache_shade_strand`.
+ * - `out_bins`, `out_len`: an array of `out_len` bins; `igloo_cache_strand_light_len` says how
+ *   many are written (`out_len` may be more).
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` for a NULL `cache`, or a NULL `out_bins` with `out_len`
+ * above 0; `IGLOO_ERROR_BUFFER_TOO_SMALL` for an `out_len` below the bin count;
+ * `IGLOO_ERROR_INVALID_ARGUMENT` for a segment out of range, a NaN `u`, a bad spacing, a
+ * misaligned `out_bins` or light that is not finite; `IGLOO_ERROR_PANIC` on an internal bug.
+ * The bins are written only on `IGLOO_OK`.
+ *
+ * Thread-safe; the result depends only on the arguments and the cache's inputs, bit for bit.
+ *
+ * # Safety
+ * `cache` must be NULL or live; `out_bins` NULL or `out_len` writable bins.
+ */
+enum IglooStatus igloo_cache_strand_light(const struct IglooCache *cache,
+                                          uint32_t segment,
+                                          float u,
+                                          float spacing,
+                                          struct IglooLightBin *out_bins,
+                                          size_t out_len);
 
 /**
  * The irradiance at a surface sample, from the cache: per colour channel, the cosine-weighted

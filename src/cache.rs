@@ -1,24 +1,32 @@
 //! A cache of lit visibility for hosts that take many samples per pixel.
 //!
-//! A pixel's samples, and its neighbours', land on the same strand or surface a fraction of a
-//! strand's width apart, where the igloo's answer is the same to within its own error. The
-//! cache answers them from *records*: the visibility of every face times the light arriving in
-//! it, computed once at points fixed on each primitive and reused by every sample near one.
+//! A pixel's samples, and its neighbours', land a fraction of a pixel apart, where the igloo's
+//! answer changes little against its own error. The cache answers them from *records*: the
+//! visibility of every face times the light arriving in it, computed once at fixed points and
+//! reused by every sample near one.
 //!
-//! - **On a strand** records lie along the whole strand, `k + 1` of them evenly spaced by arc
+//! - **On strands** records lie along each whole strand, `k + 1` of them evenly spaced by arc
 //!   length from root to tip with `k = ⌈length / spacing⌉`, each on the segment it falls on and
-//!   with that segment's tangent; a sample blends the two it lies between. A record keeps, per bin of
-//!   azimuthally adjacent faces of one ring (at most [`CacheOptions::azimuth_bins`] a ring),
-//!   the mean of `V · L` over the bin, so what depends on the eye (the fiber or Kajiya-Kay
-//!   lobe) is evaluated per sample over bins instead of faces.
+//!   with that segment's tangent; a sample reads one of the two it lies between, picked with
+//!   its weight by a hash of the sample, so that over a pixel's samples the two blend. With
+//!   [`CacheOptions::strand_contrast`] above 0 strand records lie first on a world-space lattice
+//!   shared by all strands: a record at a vertex is the answer at the strand point nearest it,
+//!   and a sample reads one corner of its lattice cell, picked by the corner's trilinear
+//!   weight, unless the cell's 8 records differ by more than `strand_contrast`. Strands are
+//!   thinner than a pixel, so a lattice shares records between strands where records along
+//!   each would not be (fur, sparse hair at a few pixels a strand); at the surface of dense
+//!   hair it is wrong (see the option). A record keeps, per bin of azimuthally adjacent faces
+//!   of one ring (at most [`CacheOptions::azimuth_bins`] a ring), the mean of `V · L` over the
+//!   bin; what depends on the eye and on the sample's own tangent (the fiber or Kajiya-Kay
+//!   lobe) is evaluated per sample over the bins, as directions, instead of over the faces.
 //! - **On a triangle** records lie on a barycentric lattice of the given spacing; a sample
 //!   interpolates the three records of its lattice cell, or, where they differ by more than
 //!   [`CacheOptions::contrast`], those of a finer lattice. A record keeps the vector irradiance
 //!   `Σ V L ∫ω dω` per colour channel, which gives a Lambert surface's irradiance for any
 //!   shading normal near the record's (`E(n) = n · E⃗`): an interpolated normal shades smooth.
 //!
-//! A record depends only on its key (the primitive, the spacing's power-of-two level, the
-//! lattice index) and on what the cache was built with, never on the sample that asked first:
+//! A record depends only on its key (the spacing's power-of-two level, the lattice vertex, or
+//! the strand and the step along it, or a surface's triangle, side and lattice index) and on what the cache was built with, never on the sample that asked first:
 //! records are filled on demand by whichever thread meets them, and the image is the same for
 //! any thread count, tile order or sample order. The spacing is the host's (typically the
 //! pixel's footprint at the primitive's distance), rounded down to a power of two so that
@@ -27,6 +35,7 @@
 //! Memory is bounded by [`CacheOptions::max_bytes`]: past it, records are computed for the
 //! sample that needs them and not kept (slower, and the same image).
 
+use crate::hash;
 use crate::igloo::Layout;
 use crate::lighting::Lighting;
 use crate::primitives::{Segment, ShadingPoint};
@@ -46,8 +55,10 @@ use std::sync::{Arc, RwLock};
 pub struct CacheOptions {
     /// At most this many bins per ring in a strand record: a ring's faces are merged, adjacent
     /// ones in azimuth, into bins of equal count (the faces themselves where the ring has no
-    /// more). Bins are what a strand sample's material is evaluated over; the Kajiya-Kay lobes
-    /// depend on the angle from the strand alone, so for them one bin a ring is exact.
+    /// more). Bins are what a strand sample's material is evaluated over, each as one
+    /// direction; a sample's tangent is in general not its record's, so the bins should be
+    /// small enough for the material's lobes (4 a ring at 256 faces gave the error of every
+    /// face under an area light).
     pub azimuth_bins: u32,
     /// The memory the records may take, in bytes; past it records are computed and not kept.
     pub max_bytes: usize,
@@ -55,11 +66,21 @@ pub struct CacheOptions {
     /// the brightest (sharp shadows: a sun's through the hair, contact shadows), the sample
     /// reads a lattice of half the spacing instead, down to `refine` halvings (at most
     /// [`MAX_REFINE`]). Surface records are cheap (a ground point's query costs a fraction of a
-    /// strand point's, and a record 36 bytes); strand records are not refined: refining them
-    /// under a sun tripled a render's time.
+    /// strand point's, and a record 36 bytes); strand samples read one record each and are
+    /// not refined.
     pub contrast: f32,
     /// See `contrast`; 0 never refines.
     pub refine: u32,
+    /// Where the 8 lattice records around a strand sample differ by more than this fraction
+    /// of the brightest, the sample reads records along its own strand instead: 0 (the
+    /// default) reads along the strand always and never the lattice, `f32::INFINITY` reads
+    /// the lattice always. Lattice records are shared by every strand near them: on fur at
+    /// 180x122 the lattice took 3.7 s against 22 s along the strands, for about the same
+    /// error. At the surface of dense hair the light falls off within a few strands' widths
+    /// and a neighbour's record is not the sample's: on straight.hair the lattice's error was 5
+    /// times that along the strands. No threshold told the two apart (0.3 to 0.85 fell back
+    /// on fur nearly everywhere, and let straight.hair's error rise at 0.7).
+    pub strand_contrast: f32,
 }
 
 impl Default for CacheOptions {
@@ -69,6 +90,7 @@ impl Default for CacheOptions {
             max_bytes: 1 << 30,
             contrast: 0.2,
             refine: 2,
+            strand_contrast: 0.0,
         }
     }
 }
@@ -94,7 +116,8 @@ pub struct StrandSample {
     /// The segment's index in the scene's strands, in their order (strand by strand, root to
     /// tip, as [`crate::Strands::segments`] gives them).
     pub segment: u32,
-    /// Where along the segment, `0..=1` from its first point to its second.
+    /// Where along the segment, `0..=1` from its first point to its second. With `segment` it
+    /// also picks the corner the sample reads.
     pub u: f32,
     /// Record spacing wanted here, world units (e.g. the pixel's footprint).
     pub spacing: f32,
@@ -117,7 +140,11 @@ pub struct SurfaceSample {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum Key {
-    Strand {
+    Lattice {
+        level: i8,
+        vertex: [i32; 3],
+    },
+    Along {
         strand: u32,
         level: i8,
         step: u32,
@@ -133,9 +160,13 @@ enum Key {
 
 #[derive(Clone, Debug)]
 enum Record {
-    /// Mean `V · L` per bin, hemisphere 0's bins then hemisphere 1's, RGB in half precision
-    /// (11 significant bits: a relative rounding of 2^-11, below the igloo's own error).
-    Strand(Arc<[f16]>),
+    /// The record's point (its frame's), a scale and the mean `V · L` per bin over the scale,
+    /// hemisphere 0's bins then hemisphere 1's, in half precision (11 significant bits: a
+    /// relative rounding of 2^-11, below the igloo's own error; the scale, the brightest
+    /// value, keeps any light within half precision's range): RGB, or one value a bin where
+    /// every bin is grey (white light).
+    /// And the light it receives in all, `Σ (r + g + b) ω` over the bins, to compare records.
+    Strand(ShadingPoint, f32, f32, Arc<[f16]>),
     /// Vector irradiance per colour channel.
     Surface([Vec3; 3]),
 }
@@ -146,7 +177,7 @@ impl Record {
         const ENTRY: usize = std::mem::size_of::<(Key, Record)>() + 8;
         ENTRY
             + match self {
-                Record::Strand(bins) => std::mem::size_of_val::<[f16]>(bins) + 16,
+                Record::Strand(_, _, _, bins) => std::mem::size_of_val::<[f16]>(bins) + 16,
                 Record::Surface(_) => 0,
             }
     }
@@ -171,6 +202,7 @@ pub struct CacheScratch {
     faces: Vec<WorldFace>,
     bins: Vec<WorldFace>,
     radiance: Vec<Vec3>,
+    stack: Vec<u32>,
 }
 
 const SHARDS: usize = 64;
@@ -179,7 +211,7 @@ const SHARDS: usize = 64;
 const LEVELS: std::ops::RangeInclusive<i32> = -40..=40;
 /// The most halvings of the spacing [`CacheOptions::refine`] may ask for.
 pub const MAX_REFINE: u32 = 8;
-/// At most this many records along one segment or one triangle edge.
+/// At most this many records along one triangle edge.
 const MAX_STEPS: u32 = 1 << 16;
 
 /// The scene's strands as the cache walks them: per segment (in input order) its strand, its
@@ -280,6 +312,12 @@ impl Cache {
                 config.contrast, config.refine
             )));
         }
+        if !(config.strand_contrast >= 0.0) {
+            return Err(Error::invalid(format!(
+                "cache: strand_contrast must be at least 0, got {}",
+                config.strand_contrast
+            )));
+        }
         lighting.validate()?;
         let (bins, face_bin) = bins(&layout, config.azimuth_bins);
         Ok(Cache {
@@ -313,12 +351,42 @@ impl Cache {
     }
 
     /// Radiance toward `wo` (unit, away from the strand) from a strand sample of `material`,
-    /// blended from the two records along its strand that it lies between.
+    /// from one record, along its strand or on the lattice (see the module), picked by a hash
+    /// of the sample (the same sample, the same record).
     pub fn shade_strand(
         &self,
         sample: &StrandSample,
         material: &Material,
         wo: Vec3,
+        scratch: &mut CacheScratch,
+    ) -> Result<Vec3, Error> {
+        let axis = self.strand_bins(sample, scratch)?;
+        Ok(material.shade(axis, wo, &scratch.bins, &self.ones, &scratch.radiance))
+    }
+
+    /// The light at a strand sample, for hosts that shade strands themselves: the bins of the
+    /// record it reads (as [`Cache::shade_strand`] would), as faces in world space about the
+    /// sample's tangent, and the mean `V · L` through each (the visibility is folded in).
+    /// [`Material::shade`] over them, with a visibility of 1 each, is `shade_strand`'s answer.
+    pub fn strand_light<'s>(
+        &self,
+        sample: &StrandSample,
+        scratch: &'s mut CacheScratch,
+    ) -> Result<(&'s [WorldFace], &'s [Vec3]), Error> {
+        self.strand_bins(sample, scratch)?;
+        Ok((&scratch.bins, &scratch.radiance))
+    }
+
+    /// How many bins [`Cache::strand_light`] gives (the same for every sample).
+    pub fn strand_light_len(&self) -> usize {
+        self.ones.len()
+    }
+
+    /// Fill `scratch.bins` and `scratch.radiance` from the record a strand sample reads, about
+    /// the sample's tangent; returns that tangent.
+    fn strand_bins(
+        &self,
+        sample: &StrandSample,
         scratch: &mut CacheScratch,
     ) -> Result<Vec3, Error> {
         let i = sample.segment as usize;
@@ -330,72 +398,137 @@ impl Cache {
                 sample.u
             )));
         }
-        let (level, spacing) = level(sample.spacing)?;
+        let (_, s) = self.strands.segments[i];
+        let d = s.p1 - s.p0;
+        let p = s.p0 + d * sample.u.clamp(0.0, 1.0);
+        let axis = d.normalize_or(Vec3::Y);
+        let (top, _) = lattice_level(sample.spacing, p)?;
+        // Three 10-bit uniforms in (0, 1), one per axis: corner + 1 along an axis with the
+        // sample's fraction of the cell along it.
+        let h = hash::hash2(hash::hash2(sample.segment, sample.u.to_bits()), top as u32);
+        let xi = Vec3::new(
+            (h & 1023) as f32,
+            (h >> 10 & 1023) as f32,
+            (h >> 20 & 1023) as f32,
+        ) * (1.0 / 1024.0)
+            + 1.0 / 2048.0;
+        let spacing = (top as f32).exp2();
+        let x = p / spacing;
+        let base = x.floor();
+        let key = |corner: Vec3| Key::Lattice {
+            level: top as i8,
+            vertex: corner.to_array().map(|c| c as i32),
+        };
+        let corner_record = |corner: Vec3, scratch: &mut CacheScratch| {
+            self.record(key(corner), scratch, |s| {
+                self.representative(corner * spacing, spacing, s)
+            })
+        };
+        // Where the cell's corners differ by more than `strand_contrast` (the surface of dense
+        // hair, where light falls off within a strand's width), the sample's own strand.
+        let sc = self.config.strand_contrast;
+        let own_strand = sc == 0.0 || {
+            let mut seen = [0.0f32; 8];
+            for (c, seen) in seen.iter_mut().enumerate() {
+                let o = Vec3::new((c & 1) as f32, (c >> 1 & 1) as f32, (c >> 2 & 1) as f32);
+                let Record::Strand(_, _, total, _) = corner_record(base + o, scratch)? else {
+                    unreachable!("strand keys hold strand records")
+                };
+                *seen = total;
+            }
+            contrasting(&seen, sc)
+        };
+        let record = if own_strand {
+            self.along(sample, top, xi.x, scratch)?
+        } else {
+            let corner = base + Vec3::select(xi.cmplt(x - base), Vec3::ONE, Vec3::ZERO);
+            corner_record(corner, scratch)?
+        };
+        let Record::Strand(at, scale, _, radiance) = &record else {
+            unreachable!("strand keys hold strand records")
+        };
+        let frame = Frame::new(at.position, at.axis, self.opts.seed, self.opts.rotate_frame);
+        // The bins lie about the record's axis. About another axis no two of them share an
+        // angle from it: each is its own run, its sine integral taken at its direction.
+        let aligned = axis.dot(at.axis).abs() >= 1.0 - 1e-6;
+        let runs = self.layout.rings().len() as u32;
+        let per = self.bins.len() as u32;
+        scratch.bins.clear();
+        for h in 0..2 {
+            scratch.bins.extend(self.bins.iter().zip(0..).map(|(b, k)| {
+                let direction = frame.to_world(b.direction, h);
+                let (sine_integral, ring) = match aligned {
+                    true => (b.sine_integral, h as u32 * runs + b.ring),
+                    false => {
+                        let t = axis.dot(direction).clamp(-1.0, 1.0);
+                        (b.solid_angle * (1.0 - t * t).sqrt(), h as u32 * per + k)
+                    }
+                };
+                WorldFace {
+                    direction,
+                    solid_angle: b.solid_angle,
+                    vector_integral: frame.to_world(b.vector_integral, h),
+                    sine_integral,
+                    ring,
+                }
+            }));
+        }
+        scratch.radiance.clear();
+        if radiance.len() == scratch.bins.len() {
+            let grey = radiance.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
+            scratch.radiance.extend(grey);
+        } else {
+            let rgb = radiance
+                .chunks_exact(3)
+                .map(|c| Vec3::new(c[0].to_f32(), c[1].to_f32(), c[2].to_f32()) * *scale);
+            scratch.radiance.extend(rgb);
+        }
+        Ok(axis)
+    }
+
+    /// The record along a strand sample's own strand: records `k + 1` evenly spaced by arc
+    /// length from root to tip, `k = ⌈length / spacing⌉`, the sample reading one of the two it
+    /// lies between, picked by `xi` with the nearer's weight.
+    fn along(
+        &self,
+        sample: &StrandSample,
+        level: i32,
+        xi: f32,
+        scratch: &mut CacheScratch,
+    ) -> Result<Record, Error> {
+        let i = sample.segment as usize;
         let (range, length) = self.strands.strand_of(i);
         let (strand, s) = self.strands.segments[i];
         let a = self.strands.arc[i] + sample.u.clamp(0.0, 1.0) * (s.p1 - s.p0).length();
-        let k = steps(length, spacing);
+        let k = steps(length, (level as f32).exp2());
         let x = if length > 0.0 {
             a / length * k as f32
         } else {
             0.0
         };
         let step = (x.floor() as u32).min(k - 1);
-        let w = (x - step as f32).clamp(0.0, 1.0);
-        let mut l = Vec3::ZERO;
-        for (step, w) in [(step, 1.0 - w), (step + 1, w)] {
-            if w > 0.0 {
-                let point = self
-                    .strands
-                    .point_at(range.clone(), length * (step as f32 / k as f32));
-                let key = Key::Strand {
-                    strand,
-                    level: level as i8,
-                    step,
-                };
-                l += self.shade_record(key, point, material, wo, scratch)? * w;
-            }
-        }
-        Ok(l)
+        let step = step + u32::from(xi < x - step as f32);
+        let key = Key::Along {
+            strand,
+            level: level as i8,
+            step,
+        };
+        self.record(key, scratch, |_| {
+            self.strands
+                .point_at(range, length * (step as f32 / k as f32))
+        })
     }
 
-    /// [`Cache::shade_strand`] from the record of one step.
-    fn shade_record(
-        &self,
-        key: Key,
-        point: ShadingPoint,
-        material: &Material,
-        wo: Vec3,
-        scratch: &mut CacheScratch,
-    ) -> Result<Vec3, Error> {
-        let record = self.record(key, point, scratch)?;
-        let Record::Strand(radiance) = &record else {
-            unreachable!("strand keys hold strand records")
-        };
-        let frame = Frame::new(
-            point.position,
-            point.axis,
-            self.opts.seed,
-            self.opts.rotate_frame,
-        );
-        let rings = self.layout.rings().len() as u32;
-        scratch.bins.clear();
-        for h in 0..2 {
-            scratch.bins.extend(self.bins.iter().map(|b| WorldFace {
-                direction: frame.to_world(b.direction, h),
-                solid_angle: b.solid_angle,
-                vector_integral: frame.to_world(b.vector_integral, h),
-                sine_integral: b.sine_integral,
-                ring: h as u32 * rings + b.ring,
-            }));
-        }
-        scratch.radiance.clear();
-        scratch.radiance.extend(
-            radiance
-                .chunks_exact(3)
-                .map(|c| Vec3::new(c[0].to_f32(), c[1].to_f32(), c[2].to_f32())),
-        );
-        Ok(material.shade(point.axis, wo, &scratch.bins, &self.ones, &scratch.radiance))
+    /// The point of the strand record at lattice vertex `v`: the nearest to it on any strand
+    /// (a sample's own strand passes within `√3 spacing` of each corner of its cell).
+    fn representative(&self, v: Vec3, spacing: f32, s: &mut CacheScratch) -> ShadingPoint {
+        let (id, u) = [2.0 * spacing, f32::INFINITY]
+            .into_iter()
+            .find_map(|r| self.scene.nearest_segment_point(v, r, &mut s.stack))
+            .expect("a sample's strand is near");
+        let (strand, seg) = self.strands.segments[id as usize];
+        let d = seg.p1 - seg.p0;
+        ShadingPoint::strand(seg.p0 + d * u, d.normalize_or(Vec3::Y), Some(strand))
     }
 
     /// The irradiance at a surface sample (per colour channel, for its shading normal),
@@ -465,7 +598,8 @@ impl Cache {
                     i: ci,
                     j: cj,
                 };
-                let Record::Surface(r) = self.record(key, ShadingPoint::surface(q, g), scratch)?
+                let Record::Surface(r) =
+                    self.record(key, scratch, |_| ShadingPoint::surface(q, g))?
                 else {
                     unreachable!("surface keys hold surface records")
                 };
@@ -482,18 +616,19 @@ impl Cache {
         }
     }
 
-    /// The record of `key` at `point`: found, or computed (and kept within the budget).
+    /// The record of `key`: found, or computed at `point()` (and kept within the budget).
     fn record(
         &self,
         key: Key,
-        point: ShadingPoint,
         scratch: &mut CacheScratch,
+        point: impl FnOnce(&mut CacheScratch) -> ShadingPoint,
     ) -> Result<Record, Error> {
         self.lookups.fetch_add(1, Ordering::Relaxed);
         let shard = &self.shards[shard_of(&key)];
         if let Some(r) = shard.read().unwrap_or_else(|e| e.into_inner()).get(&key) {
             return Ok(r.clone());
         }
+        let point = point(scratch);
         let record = self.compute(point, scratch)?;
         self.computed.fetch_add(1, Ordering::Relaxed);
         let size = record.bytes();
@@ -548,12 +683,26 @@ impl Cache {
             for (i, ((face, &v), &l)) in lit.enumerate() {
                 bins[(i / f) * per + self.face_bin[i % f] as usize] += l * (v * face.solid_angle);
             }
-            let bins = bins.iter().enumerate().flat_map(|(i, b)| {
-                (*b / self.bins[i % per].solid_angle)
-                    .to_array()
-                    .map(f16::from_f32)
-            });
-            Record::Strand(bins.collect())
+            for (i, b) in bins.iter_mut().enumerate() {
+                *b /= self.bins[i % per].solid_angle;
+            }
+            // Relative to the brightest value, so that no light overflows half precision.
+            let brightest = bins.iter().map(|b| b.max_element()).fold(0.0, f32::max);
+            let scale = if brightest > 0.0 { brightest } else { 1.0 };
+            // Under white light every bin is grey: one channel.
+            let grey = bins.iter().all(|b| b.x == b.y && b.y == b.z);
+            let halves: Arc<[f16]> = match grey {
+                true => bins.iter().map(|b| f16::from_f32(b.x / scale)).collect(),
+                false => (bins.iter())
+                    .flat_map(|b| (*b / scale).to_array().map(f16::from_f32))
+                    .collect(),
+            };
+            let total = bins
+                .iter()
+                .enumerate()
+                .map(|(i, b)| b.element_sum() * self.bins[i % per].solid_angle)
+                .sum();
+            Record::Strand(point, scale, total, halves)
         })
     }
 }
@@ -567,6 +716,21 @@ fn level(spacing: f32) -> Result<(i32, f32), Error> {
     }
     let l = (spacing.log2().floor() as i32).clamp(*LEVELS.start(), *LEVELS.end());
     Ok((l, (l as f32).exp2()))
+}
+
+/// The level of a strand lattice at `p` ([`level`]), coarsened where `p` is so far from the
+/// origin that `p / spacing` would lose its fraction in `f32` (beyond `2^20` spacings).
+fn lattice_level(spacing: f32, p: Vec3) -> Result<(i32, f32), Error> {
+    let (mut l, mut s) = level(spacing)?;
+    let far = p.abs().max_element();
+    if !far.is_finite() {
+        return Err(Error::invalid("strand sample: a non-finite point"));
+    }
+    while far > s * (1u32 << 20) as f32 && l < *LEVELS.end() {
+        l += 1;
+        s *= 2.0;
+    }
+    Ok((l, s))
 }
 
 /// `x` in `[0, 1]`, NaN at 0.
@@ -594,7 +758,10 @@ fn steps(length: f32, spacing: f32) -> u32 {
 
 fn shard_of(key: &Key) -> usize {
     let (a, b) = match *key {
-        Key::Strand { strand, step, .. } => (strand as u64, step as u64),
+        Key::Lattice {
+            vertex: [x, y, z], ..
+        } => ((x as u32 as u64) << 32 | y as u32 as u64, z as u32 as u64),
+        Key::Along { strand, step, .. } => (strand as u64, step as u64),
         Key::Surface { triangle, i, j, .. } => (triangle, (i as u64) << 32 | j as u64),
     };
     let h = (a ^ b.rotate_left(29)).wrapping_mul(0x9E37_79B9_7F4A_7C15);

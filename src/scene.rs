@@ -177,6 +177,46 @@ impl Scene {
         out.into_iter().map(|(_, strand, s)| (strand, s)).collect()
     }
 
+    /// The point nearest `p` on a segment's centreline within `radius` of it: the segment's
+    /// input-order index (ties to the lowest) and where along it, `0..=1`. `stack` is scratch.
+    pub(crate) fn nearest_segment_point(
+        &self,
+        p: Vec3,
+        radius: f32,
+        stack: &mut Vec<u32>,
+    ) -> Option<(u32, f32)> {
+        let mut best: Option<(f32, u32, f32)> = None;
+        let mut reach = radius * radius;
+        accel::walk(&self.segment_nodes, stack, |_, n| {
+            // Not `>=`: a segment as near as the best so far may still win on its index.
+            if n.distance_sq(p) > reach {
+                return false;
+            }
+            if n.is_leaf() {
+                for i in n.first as usize..(n.first + n.count) as usize {
+                    let s = &self.segments[i];
+                    let d = s.p1 - s.p0;
+                    let u = match d.length_squared() {
+                        l if l > 0.0 => ((p - s.p0).dot(d) / l).clamp(0.0, 1.0),
+                        _ => 0.0,
+                    };
+                    let d2 = (s.p0 + d * u - p).length_squared();
+                    let id = self.segment_id[i];
+                    let better = match best {
+                        None => d2 <= reach,
+                        Some((b, bid, _)) => d2 < b || (d2 == b && id < bid),
+                    };
+                    if better {
+                        best = Some((d2, id, u));
+                        reach = d2;
+                    }
+                }
+            }
+            true
+        });
+        best.map(|(_, id, u)| (id, u))
+    }
+
     /// Per-face visibility at one point, written to `out` (`F` values per hemisphere; the point's
     /// frame is [`Frame::new`]`(position, axis, opts.seed, opts.rotate_frame)`).
     pub fn visibility(

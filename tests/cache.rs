@@ -108,54 +108,109 @@ fn close(a: Vec3, b: Vec3, rel: f32) -> bool {
     (a - b).abs().max_element() <= rel * b.abs().max_element().max(1e-3)
 }
 
+/// A tuft whose vertices lie on the lattice of spacing 1/8 (exact in binary), each strand's
+/// root on a vertex no other strand passes through, over [`setup`]'s ground and lights.
+fn lattice_setup() -> Setup {
+    let base = setup();
+    let eighth = 0.125;
+    let mut points = Vec::new();
+    let mut counts = Vec::new();
+    for i in 0..6 {
+        for j in 0..6 {
+            let mut p = Vec3::new(i as f32 - 2.5, 0.0, j as f32 - 2.5) * (4.0 * eighth);
+            for k in 0..6u32 {
+                points.push(p);
+                // A lean that turns from strand to strand and along each.
+                let lean = match (i + j + k) % 4 {
+                    0 => Vec3::new(1.0, 0.0, 0.0),
+                    1 => Vec3::new(0.0, 0.0, 1.0),
+                    2 => Vec3::new(-1.0, 0.0, 0.0),
+                    _ => Vec3::ZERO,
+                };
+                p += (Vec3::new(0.0, 2.0, 0.0) + lean) * eighth;
+            }
+            counts.push(6);
+        }
+    }
+    let strands = igloo::Strands {
+        widths: vec![0.01; points.len()],
+        opacities: vec![0.6; counts.len()],
+        points,
+        counts,
+    };
+    let segments = strands.segments().collect();
+    let triangles = base.triangles.clone();
+    Setup {
+        scene: Arc::new(Scene::new(strands, triangles.clone()).unwrap()),
+        strands: segments,
+        triangles,
+        ..base
+    }
+}
+
 #[test]
 fn a_sample_on_a_record_shades_as_the_per_sample_query() {
-    let s = setup();
+    let s = lattice_setup();
     let wo = Vec3::new(0.3, 0.2, 1.0).normalize();
-    // Every face its own bin: the fiber sees the faces themselves (their light kept in half
-    // precision, rounded by at most 2^-11 of itself).
+    let mut scratch = CacheScratch::default();
+    // Along the strands (the default) a root is its strand's first record; on the lattice
+    // (here of spacing 1/8) a root lies on a vertex and is the strand point nearest it, so the
+    // vertex's record is the root's answer; either way the sample (its fraction 0) reads it.
+    for strand_contrast in [0.0, f32::INFINITY] {
+        // Every face its own bin: the fiber sees the faces themselves (their light kept in
+        // half precision, rounded by at most 2^-11 of itself).
+        let fine = cache(
+            &s,
+            CacheOptions {
+                azimuth_bins: 1 << 16,
+                strand_contrast,
+                ..Default::default()
+            },
+        );
+        // One bin a ring: still exact for Kajiya-Kay at a sample whose tangent is its
+        // record's, for its lobes depend on the angle from the strand alone.
+        let coarse = cache(
+            &s,
+            CacheOptions {
+                azimuth_bins: 1,
+                strand_contrast,
+                ..Default::default()
+            },
+        );
+        let mut checked = 0;
+        for (i, (strand, seg)) in s.strands.iter().enumerate().step_by(5) {
+            let sample = StrandSample {
+                segment: i as u32,
+                u: 0.0,
+                spacing: 0.125,
+            };
+            let point = ShadingPoint::strand(seg.p0, (seg.p1 - seg.p0).normalize(), Some(*strand));
+            let want = per_sample(&s, point, &fiber(), wo);
+            let got = fine
+                .shade_strand(&sample, &fiber(), wo, &mut scratch)
+                .unwrap();
+            assert!(
+                close(got, want, 1e-3),
+                "fiber at strand {strand} ({strand_contrast}): {got} vs {want}"
+            );
+            let want = per_sample(&s, point, &kajiya_kay(), wo);
+            let got = coarse
+                .shade_strand(&sample, &kajiya_kay(), wo, &mut scratch)
+                .unwrap();
+            assert!(
+                close(got, want, 1e-3),
+                "Kajiya-Kay at strand {strand} ({strand_contrast}): {got} vs {want}"
+            );
+            checked += 1;
+        }
+        assert_eq!(checked, 36);
+    }
     let all = CacheOptions {
         azimuth_bins: 1 << 16,
         ..Default::default()
     };
-    // One bin a ring: still exact for Kajiya-Kay, whose lobes depend on the angle from the
-    // strand alone.
-    let one = CacheOptions {
-        azimuth_bins: 1,
-        ..Default::default()
-    };
-    let fine = cache(&s, all);
-    let coarse = cache(&s, one);
-    let mut scratch = CacheScratch::default();
-    let mut checked = 0;
-    // Each strand's root (u = 0 of its first segment) is its first record.
-    for (i, (strand, seg)) in s.strands.iter().enumerate().step_by(12 * 37) {
-        let sample = StrandSample {
-            segment: i as u32,
-            u: 0.0,
-            spacing: 0.05,
-        };
-        let point = ShadingPoint::strand(seg.p0, (seg.p1 - seg.p0).normalize(), Some(*strand));
-        let want = per_sample(&s, point, &fiber(), wo);
-        let got = fine
-            .shade_strand(&sample, &fiber(), wo, &mut scratch)
-            .unwrap();
-        assert!(
-            close(got, want, 1e-3),
-            "fiber at strand {strand}: {got} vs {want}"
-        );
-        let want = per_sample(&s, point, &kajiya_kay(), wo);
-        let got = coarse
-            .shade_strand(&sample, &kajiya_kay(), wo, &mut scratch)
-            .unwrap();
-        assert!(
-            close(got, want, 1e-3),
-            "Kajiya-Kay at strand {strand}: {got} vs {want}"
-        );
-        checked += 1;
-    }
-    assert!(checked >= 10);
     // A triangle's first corner is its lattice's first record.
+    let s = setup();
     let cache = cache(&s, all);
     let albedo = Vec3::new(0.8, 0.7, 0.6);
     for (i, t) in s.triangles.iter().enumerate().step_by(53) {
@@ -277,6 +332,101 @@ fn answers_do_not_depend_on_order_threads_or_the_budget() {
 }
 
 #[test]
+fn strand_light_is_what_shade_strand_shades() {
+    // The bins a host shading strands itself receives: the material over them is
+    // shade_strand's answer, and at a record's own point their light sums to the per-face
+    // light (merging faces into bins keeps the total).
+    let s = lattice_setup();
+    let mut scratch = CacheScratch::default();
+    let wo = Vec3::new(0.3, 0.2, 1.0).normalize();
+    for (i, (strand, seg)) in s.strands.iter().enumerate().step_by(5) {
+        let cache = cache(
+            &s,
+            CacheOptions {
+                strand_contrast: [0.0, f32::INFINITY][i % 2],
+                ..Default::default()
+            },
+        );
+        let sample = StrandSample {
+            segment: i as u32,
+            u: 0.0,
+            spacing: 0.125,
+        };
+        let axis = (seg.p1 - seg.p0).normalize();
+        let shaded = cache
+            .shade_strand(&sample, &fiber(), wo, &mut scratch)
+            .unwrap();
+        let (faces, light) = cache.strand_light(&sample, &mut scratch).unwrap();
+        let (faces, light) = (faces.to_vec(), light.to_vec());
+        assert_eq!(faces.len(), cache.strand_light_len());
+        let ones = vec![1.0; faces.len()];
+        assert_eq!(fiber().shade(axis, wo, &faces, &ones, &light), shaded);
+        let total: Vec3 = faces
+            .iter()
+            .zip(&light)
+            .map(|(f, &l)| l * f.solid_angle)
+            .sum();
+        let point = ShadingPoint::strand(seg.p0, axis, Some(*strand));
+        let n = 2 * s.layout.face_count();
+        let (mut vis, mut inc) = (vec![0.0; n], vec![Vec3::ZERO; n]);
+        s.scene
+            .visibility(
+                &s.layout,
+                point,
+                &opts(),
+                &mut Workspace::default(),
+                &mut vis,
+            )
+            .unwrap();
+        s.lighting
+            .incident(&s.layout, point, &opts(), &mut inc)
+            .unwrap();
+        let want: Vec3 = face_directions(&s.layout, point, &opts())
+            .iter()
+            .zip(vis.iter().zip(&inc))
+            .map(|(f, (&v, &l))| l * (v * f.solid_angle))
+            .sum();
+        assert!(
+            close(total, want, 1e-3),
+            "strand {strand}: {total} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn bright_light_stays_within_half_precision() {
+    // Records keep light in half precision (largest finite value 65504) relative to their
+    // brightest bin: a light a million times brighter gives a million times the answer.
+    let mut s = lattice_setup();
+    s.lighting.environment = igloo::lighting::Environment::Constant(Vec3::new(0.2, 0.3, 0.4));
+    let dim = cache(&s, CacheOptions::default());
+    for light in &mut s.lighting.area {
+        light.radiance *= 1e6;
+    }
+    s.lighting.environment = igloo::lighting::Environment::Constant(Vec3::new(2e5, 3e5, 4e5));
+    let bright = cache(&s, CacheOptions::default());
+    let mut scratch = CacheScratch::default();
+    let wo = Vec3::new(0.3, 0.2, 1.0).normalize();
+    for i in (0..s.strands.len()).step_by(7) {
+        let sample = StrandSample {
+            segment: i as u32,
+            u: 0.5,
+            spacing: 0.125,
+        };
+        let a = dim
+            .shade_strand(&sample, &fiber(), wo, &mut scratch)
+            .unwrap();
+        let b = bright
+            .shade_strand(&sample, &fiber(), wo, &mut scratch)
+            .unwrap();
+        assert!(
+            b.is_finite() && close(b, a * 1e6, 2e-3),
+            "segment {i}: {b} vs {a} x 1e6"
+        );
+    }
+}
+
+#[test]
 fn cached_answers_are_near_the_per_sample_ones() {
     // Between records the cache blends; the difference from the per-sample query shrinks
     // with the spacing.
@@ -306,6 +456,84 @@ fn cached_answers_are_near_the_per_sample_ones() {
     eprintln!("mean abs difference: spacing 0.02 {near:.5}, 0.5 {far:.5}");
     assert!(near < 0.6 * far, "spacing 0.02: {near}, 0.5: {far}");
     assert!(near < 0.01, "spacing 0.02: {near}");
+}
+
+#[test]
+fn dense_hair_reads_its_own_strand() {
+    // A bundle of opaque strands a width apart: light falls off within a few strands of its
+    // surface, so a lattice record (another strand's point near a vertex) is not a surface
+    // sample's. Along the strands (the default), and mixed (the lattice, but the sample's own
+    // strand where the lattice's records differ), the cache comes far nearer the per-sample
+    // query there than the lattice alone.
+    let base = setup();
+    let mut points = Vec::new();
+    let mut counts = Vec::new();
+    for i in 0..20 {
+        for j in 0..20 {
+            let x = (i as f32 - 9.5) * 0.012;
+            let z = (j as f32 - 9.5) * 0.012;
+            for k in 0..8 {
+                points.push(Vec3::new(x, k as f32 * 0.1, z));
+            }
+            counts.push(8);
+        }
+    }
+    let strands = igloo::Strands {
+        widths: vec![0.012; points.len()],
+        opacities: vec![1.0; counts.len()],
+        points,
+        counts,
+    };
+    let segments: Vec<_> = strands.segments().collect();
+    let s = Setup {
+        scene: Arc::new(Scene::new(strands, Vec::new()).unwrap()),
+        strands: segments,
+        triangles: Vec::new(),
+        lighting: Lighting::ambient(),
+        ..base
+    };
+    let wo = Vec3::new(0.0, 0.3, 1.0).normalize();
+    let error = |strand_contrast: f32| {
+        let cache = cache(
+            &s,
+            CacheOptions {
+                strand_contrast,
+                ..Default::default()
+            },
+        );
+        let mut scratch = CacheScratch::default();
+        let (mut sum, mut n) = (0.0, 0);
+        // The samples on the bundle's outer strands, facing the eye.
+        for (i, (strand, seg)) in s.strands.iter().enumerate() {
+            if strand % 20 != 19 {
+                continue;
+            }
+            for u in [0.2, 0.5, 0.8] {
+                let point =
+                    ShadingPoint::strand(seg.p0 + (seg.p1 - seg.p0) * u, Vec3::Y, Some(*strand));
+                let want = per_sample(&s, point, &kajiya_kay(), wo);
+                let sample = StrandSample {
+                    segment: i as u32,
+                    u,
+                    spacing: 0.1,
+                };
+                let got = cache
+                    .shade_strand(&sample, &kajiya_kay(), wo, &mut scratch)
+                    .unwrap();
+                sum += (got - want).abs().element_sum() / 3.0;
+                n += 1;
+            }
+        }
+        sum / n as f32
+    };
+    let lattice = error(f32::INFINITY);
+    let (along, mixed) = (error(0.0), error(0.3));
+    eprintln!("mean abs difference: lattice {lattice:.5}, along {along:.5}, mixed {mixed:.5}");
+    assert!(
+        along < 0.5 * lattice,
+        "lattice {lattice}, along the strands {along}"
+    );
+    assert!(mixed < 0.5 * lattice, "lattice {lattice}, mixed {mixed}");
 }
 
 #[test]

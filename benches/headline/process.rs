@@ -74,7 +74,7 @@ fn children_cpu_s() -> Option<f64> {
 
 /// Run `bin args`, returning its stdout, the wall time of the whole process and its CPU time
 /// (user + system, all threads; `None` where the kernel does not say).
-fn run(bin: &Path, args: &[String]) -> Result<(String, f64, Option<f64>), String> {
+pub fn run(bin: &Path, args: &[String]) -> Result<(String, f64, Option<f64>), String> {
     eprintln!(
         "headline: running {} {}",
         bin.file_name().unwrap_or_default().to_string_lossy(),
@@ -135,7 +135,7 @@ pub struct RenderTiming {
 }
 
 impl RenderTiming {
-    fn parse(stdout: &str, wall: f64, cpu: Option<f64>) -> Result<RenderTiming, String> {
+    pub fn parse(stdout: &str, wall: f64, cpu: Option<f64>) -> Result<RenderTiming, String> {
         let line = stdout
             .lines()
             .find(|l| l.starts_with("rendered "))

@@ -5,17 +5,18 @@
 #
 #   examples/figures/compare.sh [OUT_DIR] [EQUAL_TIME_RAYS] [REFERENCE_RAYS]
 #
-# EQUAL_TIME_RAYS (default 48) is the Embree ray count per shading point whose CPU time matches
-# igloo's on this frame; the script prints both times, so check them and rerun with another
-# count if your machine differs. REFERENCE_RAYS defaults to 512 per sample (2,048 a pixel).
+# EQUAL_TIME_RAYS (default 10) is the Embree ray count per sample whose CPU time matches
+# igloo's (through its cache) on this frame; the script prints both times, so check them and
+# rerun with another count if your machine differs. REFERENCE_RAYS defaults to 256 per sample
+# (4,096 a pixel). The frame is 16 samples per pixel, so the hair is anti-aliased.
 # Needs the `embree` feature's system library (libembree-dev, see .ci/setup).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
 out=${1:-docs/compare}
-equal_rays=${2:-48}
-reference_rays=${3:-512}
-frame=(--lighting ao --width 240 --height 162 --spp 4)
+equal_rays=${2:-10}
+reference_rays=${3:-256}
+frame=(--lighting ao --width 240 --height 162 --spp 16)
 mkdir -p "$out"
 
 cargo build --release --features embree --example render
@@ -39,7 +40,7 @@ reference=$(cpu_seconds "$render" "${frame[@]}" --estimator embree --rays "$refe
 {
     echo "| image | estimator | CPU seconds |"
     echo "|---|---|---|"
-    echo "| igloo.png | igloo, the render host's defaults | $igloo |"
+    echo "| igloo.png | igloo, the render host's defaults (its cache) | $igloo |"
     echo "| embree-equal-time.png | Embree, $equal_rays rays a sample | $equal |"
     echo "| reference.png | Embree, $reference_rays rays a sample | $reference |"
 } >"$out/times.md"

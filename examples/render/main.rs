@@ -85,11 +85,21 @@ const GROUPS: &[Group] = &[
             Flag::new(
                 "--cache",
                 "on|off",
-                "share lit visibility between samples: records a pixel's footprint apart \
-                 along each strand and on each surface, computed once and read by every \
-                 sample near them (off: every sample runs its own igloo query)",
+                "share lit visibility between samples: records a few pixels apart among \
+                 the strands and on each surface, computed once and read by every sample \
+                 near them (off: every sample runs its own igloo query)",
             )
             .default_is("on with --spp above 1"),
+            Flag::new(
+                "--cache-strands",
+                "S",
+                "where strand samples read records: along (records along each strand), lattice \
+                 (a world-space lattice shared by every strand near it: several times faster on \
+                 fur and sparse hair at a few pixels a strand, wrong at the surface of dense \
+                 hair) or mixed (the lattice, and along the strand where the lattice's records \
+                 around a sample differ by more than 0.3)",
+            )
+            .default("along"),
             Flag::new(
                 "--cache-memory",
                 "MIB",
@@ -248,6 +258,7 @@ struct Args {
     height: u32,
     spp: u32,
     cache: Option<bool>,
+    cache_strands: f32,
     cache_memory: u32,
     lighting: LightingChoice,
     hair_opacity: Option<f32>,
@@ -273,6 +284,7 @@ impl Default for Args {
             height: 486,
             spp: 1,
             cache: None,
+            cache_strands: 0.0,
             cache_memory: 1024,
             lighting: LightingChoice::Ao,
             hair_opacity: None,
@@ -316,6 +328,13 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             "--spp" => a.spp = args::whole(flag, v, 1, MAX_SPP)?,
             "--cache" => a.cache = Some(args::on_off(flag, v)?),
             "--cache-memory" => a.cache_memory = args::whole(flag, v, 1, 1 << 20)?,
+            "--cache-strands" => {
+                a.cache_strands = args::one_of(
+                    flag,
+                    v,
+                    &[("along", 0.0), ("lattice", f32::INFINITY), ("mixed", 0.3)],
+                )?
+            }
             "--lighting" => a.lighting = LightingChoice::parse(flag, v)?,
             "--hair-opacity" => a.hair_opacity = Some(args::number(flag, v, 0.0, 1.0)?),
             "--hair-model" => {
@@ -378,11 +397,13 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
         ));
     }
     let cached = a.estimator == Estimator::Igloo && a.cache.unwrap_or(a.spp > 1);
-    if given.contains(&"--cache-memory") && !cached {
-        return Err(usage(
-            "--cache-memory: applies only with the cache (--spp above 1 or --cache on, and \
-             --estimator igloo)",
-        ));
+    for flag in ["--cache-memory", "--cache-strands"] {
+        if given.contains(&flag) && !cached {
+            return Err(usage(format!(
+                "{flag}: applies only with the cache (--spp above 1 or --cache on, and \
+                 --estimator igloo)"
+            )));
+        }
     }
     if a.fine_cones && a.subdivision == 1 {
         return Err(usage(
@@ -396,10 +417,11 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
 }
 
 /// Cache records lie this many pixel footprints apart (at most; the cache rounds the spacing
-/// down to a power of two), along strands and on surfaces. On the built-in scene under AO at
-/// 180x122 and 16 spp, against a converged Embree image: mean error 0.0014 per pixel, against
-/// 0.0012 for a query per sample, in a fifth of its time; 8 footprints along strands gave
-/// 0.0015, and 1 on surfaces no better than 4.
+/// down to a power of two), among strands and on surfaces. On the built-in scene at 180x122
+/// and 16 spp, against converged Embree images: under AO mean error 0.0016 per pixel in 7.9 s,
+/// against 0.0012 for a query per sample in 48 s; under the area light 0.0055 against 0.0052.
+/// On the strand lattice alone 2 footprints gave 0.0015 in 2.3x the time of 4, 6 the error of
+/// 4; 8 footprints on surfaces gave 0.0018.
 const CACHE_SPACING_PIXELS: f32 = 4.0;
 
 /// Everything a render thread reads.
@@ -515,12 +537,7 @@ impl Renderer {
             cache: (args.estimator == Estimator::Igloo && args.cache.unwrap_or(args.spp > 1))
                 .then_some(CacheOptions {
                     max_bytes: (args.cache_memory as usize) << 20,
-                    // Kajiya-Kay's lobes depend on the angle from the strand alone: one bin a
-                    // ring is exact for them.
-                    azimuth_bins: match args.kajiya_kay || args.lighting == LightingChoice::Ao {
-                        true => 1,
-                        false => CacheOptions::default().azimuth_bins,
-                    },
+                    strand_contrast: args.cache_strands,
                     ..CacheOptions::default()
                 }),
             pixel_angle,
@@ -751,9 +768,9 @@ impl Renderer {
     /// workspace across the rows it takes. The result does not depend on the number of threads
     /// (nor, with the cache, on which thread fills a record first: a record depends only on
     /// where it lies).
-    fn render(&self, rows_done: &AtomicUsize, counters: &Counters) -> Result<Rendered, String> {
-        let cache = self
-            .cache
+    /// The cache the samples read, if this render takes one.
+    fn new_cache(&self) -> Result<Option<Cache>, String> {
+        self.cache
             .map(|config| {
                 Cache::new(
                     self.scene.clone(),
@@ -764,7 +781,15 @@ impl Renderer {
                 )
             })
             .transpose()
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| e.to_string())
+    }
+
+    fn render(
+        &self,
+        cache: Option<&Cache>,
+        rows_done: &AtomicUsize,
+        counters: &Counters,
+    ) -> Result<Rendered, String> {
         let w = self.width as usize;
         let mut rgba = vec![[0f32; 4]; w * self.height as usize];
         let shaded = rgba
@@ -774,7 +799,7 @@ impl Renderer {
                 || self.thread_state(),
                 |st, (y, row)| {
                     let (v0, s0, c0) = (st.visibility_ns, st.shading_ns, st.cache_ns);
-                    let n = self.render_row(y as u32, row, st, cache.as_ref());
+                    let n = self.render_row(y as u32, row, st, cache);
                     counters
                         .visibility_ns
                         .fetch_add(st.visibility_ns - v0, Ordering::Relaxed);
@@ -792,7 +817,7 @@ impl Renderer {
         Ok(Rendered {
             rgba,
             shaded,
-            cache: cache.map(|c| c.stats()),
+            cache: cache.map(Cache::stats),
         })
     }
 
@@ -834,7 +859,14 @@ impl Renderer {
 mod reference;
 
 /// Redraw `rows done / total` with an ETA on stderr every so often until `finished` is set.
-fn show_progress(rows: &AtomicUsize, total: usize, finished: &AtomicBool, start: Instant) {
+fn show_progress(
+    rows: &AtomicUsize,
+    total: usize,
+    finished: &AtomicBool,
+    start: Instant,
+    cache: Option<&Cache>,
+) {
+    const WIDTH: usize = 30;
     let mut err = std::io::stderr();
     while !finished.load(Ordering::Relaxed) {
         let done = rows.load(Ordering::Relaxed);
@@ -844,12 +876,23 @@ fn show_progress(rows: &AtomicUsize, total: usize, finished: &AtomicBool, start:
         } else {
             "?".to_string()
         };
+        let filled = WIDTH * done / total.max(1);
+        let records = cache.map_or(String::new(), |c| {
+            let s = c.stats();
+            let mib = s.bytes as f64 / (1 << 20) as f64;
+            format!(", cache {} records, {mib:.0} MiB", s.records)
+        });
         // Progress is best effort: a failed write to stderr is not worth stopping for.
-        let _ = write!(err, "\rrendering: {done}/{total} rows, ETA {eta}   ");
+        let _ = write!(
+            err,
+            "\rrendering [{}{}] {done}/{total} rows{records}, ETA {eta}   ",
+            "#".repeat(filled),
+            ".".repeat(WIDTH - filled)
+        );
         let _ = err.flush();
         std::thread::park_timeout(Duration::from_millis(250));
     }
-    let _ = write!(err, "\r{:60}\r", "");
+    let _ = write!(err, "\r{:100}\r", "");
     let _ = err.flush();
 }
 
@@ -897,6 +940,9 @@ fn run(args: &Args) -> Result<(), Error> {
         .build()
         .map_err(|e| input(format!("cannot start the worker threads: {e}")))?;
 
+    let cache = renderer
+        .new_cache()
+        .map_err(|e| input(format!("cannot make the cache: {e}")))?;
     let rows_done = AtomicUsize::new(0);
     let finished = AtomicBool::new(false);
     let counters = Counters::default();
@@ -907,10 +953,10 @@ fn run(args: &Args) -> Result<(), Error> {
         shaded,
         cache,
     } = std::thread::scope(|s| {
-        let progress = std::io::stderr()
-            .is_terminal()
-            .then(|| s.spawn(|| show_progress(&rows_done, h, &finished, render_start)));
-        let result = pool.install(|| renderer.render(&rows_done, &counters));
+        let progress = std::io::stderr().is_terminal().then(|| {
+            s.spawn(|| show_progress(&rows_done, h, &finished, render_start, cache.as_ref()))
+        });
+        let result = pool.install(|| renderer.render(cache.as_ref(), &rows_done, &counters));
         finished.store(true, Ordering::Relaxed);
         if let Some(p) = progress {
             p.thread().unpark();
@@ -1071,7 +1117,9 @@ mod tests {
                 .build()
                 .unwrap();
             assert_eq!(pool.current_num_threads(), threads);
-            pool.install(|| r.render(&AtomicUsize::new(0), &Counters::default()))
+            // A fresh cache each time: filled by this many threads.
+            let cache = r.new_cache().unwrap();
+            pool.install(|| r.render(cache.as_ref(), &AtomicUsize::new(0), &Counters::default()))
                 .unwrap()
         };
         let bits = |img: &[[f32; 4]]| {
@@ -1153,6 +1201,7 @@ mod tests {
             &["--fine-cones", "yes"],
             &["--cache", "maybe"],
             &["--spp", "4", "--cache-memory", "0"],
+            &["--spp", "4", "--cache-strands", "grid"],
             &["--threads", "0"],
             &["--out", "a.pfm"],
             &["--out", "png"],
@@ -1170,6 +1219,7 @@ mod tests {
             &["--rays", "64"],
             &["--cache-memory", "512"],
             &["--spp", "4", "--cache", "off", "--cache-memory", "512"],
+            &["--cache-strands", "lattice"],
             &["--estimator", "embree", "--cache", "on"],
             &["--far-field", "1"],
             &["--density", "off", "--near", "8"],
@@ -1350,7 +1400,7 @@ mod tests {
             |flag| match flag {
                 "--rays" => vec!["--estimator", "embree"],
                 "--far-field" => vec!["--density", "off"],
-                "--cache-memory" => vec!["--spp", "2"],
+                "--cache-memory" | "--cache-strands" => vec!["--spp", "2"],
                 _ => vec![],
             },
             |flag| match flag {

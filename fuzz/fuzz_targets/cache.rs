@@ -5,7 +5,8 @@
 //! normal and spacing.
 //!
 //! Checked: the status and message contract of every call; nothing written on failure; a
-//! successful sample gives finite, non-negative radiance or irradiance; the same sample gives
+//! successful sample gives finite, non-negative radiance or irradiance, and a strand sample's
+//! light bins are finite and non-negative; the same sample gives
 //! the same bits from a second cache with no memory (whose records are computed afresh every
 //! time), asked in another order; the statistics add up (kept records within the budget).
 #![no_main]
@@ -162,7 +163,52 @@ fn ask(cache: *const IglooCache, s: &Sample) -> Option<[f32; 3]> {
         r.iter().all(|c| c.is_finite() && *c >= 0.0),
         "a cache query gave {r:?} for {s:?}"
     );
+    if let Sample::Strand {
+        segment,
+        u,
+        spacing,
+        ..
+    } = s
+    {
+        strand_light(cache, *segment, *u, *spacing);
+    }
     Some(r)
+}
+
+/// `igloo_cache_strand_light` at a strand sample that shaded: it succeeds, with finite,
+/// non-negative light through bins of positive solid angle, and refuses a buffer one short.
+fn strand_light(cache: *const IglooCache, segment: u32, u: f32, spacing: f32) {
+    let mut n = 0usize;
+    // SAFETY: a live cache; `n` is writable.
+    let status = unsafe { igloo_cache_strand_light_len(cache, &mut n) };
+    assert!(check_status(status, "igloo_cache_strand_light_len") && n > 0);
+    let mut bins = vec![IglooLightBin::default(); n];
+    // SAFETY: a live cache; `bins` holds `n` writable bins.
+    let short =
+        unsafe { igloo_cache_strand_light(cache, segment, u, spacing, bins.as_mut_ptr(), n - 1) };
+    assert!(
+        !check_status(short, "igloo_cache_strand_light"),
+        "a short buffer was taken"
+    );
+    assert!(
+        bins.iter().all(|b| *b == IglooLightBin::default()),
+        "a failed call wrote bins"
+    );
+    // SAFETY: as above, the whole buffer.
+    let status =
+        unsafe { igloo_cache_strand_light(cache, segment, u, spacing, bins.as_mut_ptr(), n) };
+    assert!(
+        check_status(status, "igloo_cache_strand_light"),
+        "{}",
+        last_error()
+    );
+    for b in &bins {
+        let l = [b.radiance.x, b.radiance.y, b.radiance.z];
+        assert!(
+            b.solid_angle > 0.0 && l.iter().all(|c| c.is_finite() && *c >= 0.0),
+            "a strand light bin {b:?}"
+        );
+    }
 }
 
 fuzz_target!(|data: &[u8]| {
@@ -238,6 +284,7 @@ fuzz_target!(|data: &[u8]| {
         refine: 0,
         max_bytes: 0,
         contrast: 0.0,
+        strand_contrast: 0.0,
     };
     // SAFETY: `config` is writable.
     unsafe { igloo_cache_options_default(&mut config) };
@@ -259,6 +306,13 @@ fuzz_target!(|data: &[u8]| {
         0 => 0,
         1 => u64::from(input.u16()) * 64,
         _ => u64::MAX,
+    };
+    // From what is decoded already (kept inputs decode as they did): never, always, or
+    // anything `contrast` is, NaN and negative included.
+    config.strand_contrast = match config.refine % 4 {
+        0 => f32::INFINITY,
+        1 => 0.0,
+        _ => config.contrast,
     };
     let new_cache = |config: &IglooCacheOptions| {
         let mut cache = std::ptr::null_mut();

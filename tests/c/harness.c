@@ -2140,6 +2140,7 @@ static int close_rel(IglooVec3 a, IglooVec3 b, float rel) {
 }
 
 #define CACHE_SAMPLES 64
+#define LATTICE_STRANDS 9
 #define CACHE_THREADS 16
 static IglooCache *shared_cache;
 static IglooVec3 cache_reference[CACHE_SAMPLES];
@@ -2193,7 +2194,7 @@ static void test_cache(void) {
     memset(&co, 0xCD, sizeof co);
     igloo_cache_options_default(&co);
     CHECK(co.azimuth_bins == 4 && co.max_bytes == (uint64_t)1 << 30 && co.refine == 2 &&
-          co.contrast == 0.2f);
+          co.contrast == 0.2f && co.strand_contrast == 0.0f);
     igloo_cache_options_default(NULL);
     igloo_cache_free(NULL);
 
@@ -2217,25 +2218,102 @@ static void test_cache(void) {
     EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c), IGLOO_ERROR_INVALID_ARGUMENT);
     co.contrast = -0.5f;
     EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c), IGLOO_ERROR_INVALID_ARGUMENT);
+    igloo_cache_options_default(&co);
+    co.strand_contrast = NAN;
+    EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c), IGLOO_ERROR_INVALID_ARGUMENT);
+    co.strand_contrast = -1.0f;
+    EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c), IGLOO_ERROR_INVALID_ARGUMENT);
     CHECK(c == sentinel);
 
-    /* A sample on a record (a strand's root; a triangle's first corner) is the per-sample
-     * query: igloo_scene_visibility and igloo_shade at that point. */
-    c = new_cache(tuft_scene, l, 1u << 16, (uint64_t)1 << 30);
-    for (i = 0; i < TUFT_STRANDS; i += 7) {
-        const IglooSegment *g = &tuft_segments[i * (TUFT_VERTS - 1)];
-        IglooVec3 d = vec3(g->p1.x - g->p0.x, g->p1.y - g->p0.y, g->p1.z - g->p0.z);
-        float len = sqrtf(dot3(d, d));
-        d = vec3(d.x / len, d.y / len, d.z / len);
-        EXPECT(igloo_scene_visibility(tuft_scene, layout64, g->p0, d, (uint32_t)i, &so, vis,
-                                      NULL, 2 * F),
-               IGLOO_OK);
-        EXPECT(igloo_shade(layout64, l, g->p0, d, &so, vis, 2 * F, &fiber, view, &w), IGLOO_OK);
-        EXPECT(igloo_cache_shade_strand(c, (uint32_t)(i * (TUFT_VERTS - 1)), 0.0f, 0.05f, &fiber,
-                                        view, &v),
-               IGLOO_OK);
-        CHECK(close_rel(v, w, 1e-3f)); /* the records keep light in half precision */
+    /* A sample on a record is the per-sample query: igloo_scene_visibility and igloo_shade at
+     * that point. Along the strands a root is its strand's first record; on the lattice (here
+     * of spacing 1/8, exact in binary) a root on a vertex is the vertex's nearest strand point.
+     * Either way a sample at the root reads it. */
+    {
+        IglooVec3 points[LATTICE_STRANDS * 3];
+        uint32_t counts[LATTICE_STRANDS];
+        IglooStrands ls;
+        IglooScene *grid = NULL;
+        IglooCache *gc;
+        memset(&ls, 0, sizeof ls);
+        for (i = 0; i < LATTICE_STRANDS; i++) {
+            IglooVec3 root = vec3(0.5f * (float)(i % 3) - 0.5f, 0.5f * (float)(i / 3) - 0.5f, 0.25f);
+            points[3 * i] = root;
+            points[3 * i + 1] = vec3(root.x + 0.125f * (float)(i % 2), root.y, root.z + 0.25f);
+            points[3 * i + 2] = vec3(root.x, root.y + 0.125f, root.z + 0.5f);
+            counts[i] = 3;
+        }
+        ls.points = points;
+        ls.point_count = LATTICE_STRANDS * 3;
+        ls.vertex_counts = counts;
+        ls.strand_count = LATTICE_STRANDS;
+        ls.width = 0.01f;
+        ls.opacity = 0.6f;
+        EXPECT(igloo_scene_new(&ls, NULL, 0, &grid), IGLOO_OK);
+        /* Along the strands (the default) a root is its strand's first record; even strands
+         * check that, odd ones the lattice (strand_contrast infinite). */
+        for (i = 0; i < LATTICE_STRANDS; i++) {
+            IglooCacheOptions go;
+            igloo_cache_options_default(&go);
+            go.azimuth_bins = 1u << 16;
+            if (i % 2)
+                go.strand_contrast = INFINITY;
+            gc = NULL;
+            EXPECT(igloo_cache_new(grid, layout64, l, NULL, &go, &gc), IGLOO_OK);
+            const IglooVec3 *g = &points[3 * i];
+            IglooVec3 d = vec3(g[1].x - g[0].x, g[1].y - g[0].y, g[1].z - g[0].z);
+            float len = sqrtf(dot3(d, d));
+            d = vec3(d.x / len, d.y / len, d.z / len);
+            EXPECT(igloo_scene_visibility(grid, layout64, g[0], d, (uint32_t)i, &so, vis, NULL,
+                                          2 * F),
+                   IGLOO_OK);
+            EXPECT(igloo_shade(layout64, l, g[0], d, &so, vis, 2 * F, &fiber, view, &w),
+                   IGLOO_OK);
+            EXPECT(igloo_cache_shade_strand(gc, (uint32_t)(2 * i), 0.0f, 0.125f, &fiber, view, &v),
+                   IGLOO_OK);
+            CHECK(close_rel(v, w, 1e-3f)); /* the records keep light in half precision */
+            /* The same record's bins, for a host's own BSDF: their light sums to the faces'
+             * (a face of layout64 is 2 pi / 64 sr; the lighting is a white 1). */
+            {
+                IglooLightBin bins[2 * F];
+                size_t n = 0, k;
+                double sum = 0.0, want = 0.0;
+                EXPECT(igloo_cache_strand_light_len(gc, &n), IGLOO_OK);
+                CHECK(n > 0 && n <= 2 * F);
+                EXPECT(igloo_cache_strand_light(gc, (uint32_t)(2 * i), 0.0f, 0.125f, bins, n),
+                       IGLOO_OK);
+                for (k = 0; k < n; k++) {
+                    CHECK(bins[k].solid_angle > 0.0f && bins[k].radiance.x >= 0.0f);
+                    sum += bins[k].radiance.x * bins[k].solid_angle;
+                }
+                for (k = 0; k < 2 * F; k++)
+                    want += vis[k] * (2.0 * 3.14159265358979 / F);
+                CHECK(fabs(sum - want) <= 1e-3 * want);
+                if (i == 0) {
+                    EXPECT(igloo_cache_strand_light_len(NULL, &n), IGLOO_ERROR_NULL_POINTER);
+                    EXPECT(igloo_cache_strand_light_len(gc, NULL), IGLOO_ERROR_NULL_POINTER);
+                    EXPECT(igloo_cache_strand_light(NULL, 0, 0.0f, 0.125f, bins, n),
+                           IGLOO_ERROR_NULL_POINTER);
+                    EXPECT(igloo_cache_strand_light(gc, 0, 0.0f, 0.125f, NULL, n),
+                           IGLOO_ERROR_NULL_POINTER);
+                    EXPECT(igloo_cache_strand_light(gc, 0, 0.0f, 0.125f, bins, n - 1),
+                           IGLOO_ERROR_BUFFER_TOO_SMALL);
+                    EXPECT(igloo_cache_strand_light(gc, 0, 0.0f, 0.125f, NULL, 0),
+                           IGLOO_ERROR_BUFFER_TOO_SMALL);
+                    EXPECT(igloo_cache_strand_light(gc, 2 * LATTICE_STRANDS, 0.0f, 0.125f, bins,
+                                                    n),
+                           IGLOO_ERROR_INVALID_ARGUMENT);
+                    EXPECT(igloo_cache_strand_light(gc, 0, NAN, 0.125f, bins, n),
+                           IGLOO_ERROR_INVALID_ARGUMENT);
+                    EXPECT(igloo_cache_strand_light(gc, 0, 0.0f, -1.0f, bins, n),
+                           IGLOO_ERROR_INVALID_ARGUMENT);
+                }
+            }
+            igloo_cache_free(gc);
+        }
+        igloo_scene_free(grid);
     }
+    c = new_cache(tuft_scene, l, 1u << 16, (uint64_t)1 << 30);
     {
         IglooVisibilityOptions surface;
         IglooVec3 p = ground_tri[0];

@@ -196,11 +196,15 @@ impl Scene {
                 for i in n.first as usize..(n.first + n.count) as usize {
                     let s = &self.segments[i];
                     let d = s.p1 - s.p0;
+                    // Coordinates near f32's range overflow here (an infinite length, a NaN
+                    // fraction): such a segment is at its first point, infinitely far.
                     let u = match d.length_squared() {
                         l if l > 0.0 => ((p - s.p0).dot(d) / l).clamp(0.0, 1.0),
                         _ => 0.0,
                     };
+                    let u = if u.is_nan() { 0.0 } else { u };
                     let d2 = (s.p0 + d * u - p).length_squared();
+                    let d2 = if d2.is_nan() { f32::INFINITY } else { d2 };
                     let id = self.segment_id[i];
                     let better = match best {
                         None => d2 <= reach,

@@ -30,7 +30,8 @@ pub mod visibility;
 pub use boundary::{igloo_last_error_message, IglooStatus};
 pub use cache::{
     igloo_cache_free, igloo_cache_irradiance, igloo_cache_new, igloo_cache_options_default,
-    igloo_cache_shade_strand, igloo_cache_stats, IglooCache, IglooCacheOptions, IglooCacheStats,
+    igloo_cache_shade_strand, igloo_cache_stats, igloo_cache_strand_light,
+    igloo_cache_strand_light_len, IglooCache, IglooCacheOptions, IglooCacheStats, IglooLightBin,
 };
 pub use layout::{
     igloo_layout_face_count, igloo_layout_free, igloo_layout_new, IglooLayout, IGLOO_MAX_FACES,

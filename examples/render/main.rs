@@ -85,8 +85,8 @@ const GROUPS: &[Group] = &[
             Flag::new(
                 "--cache",
                 "on|off",
-                "share lit visibility between samples: records a few pixels apart among \
-                 the strands and on each surface, computed once and read by every sample \
+                "share lit visibility between samples: records a few pixels apart along \
+                 each strand and on each surface, computed once and read by every sample \
                  near them (off: every sample runs its own igloo query)",
             )
             .default_is("on with --spp above 1"),
@@ -417,11 +417,11 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
 }
 
 /// Cache records lie this many pixel footprints apart (at most; the cache rounds the spacing
-/// down to a power of two), among strands and on surfaces. On the built-in scene at 180x122
-/// and 16 spp, against converged Embree images: under AO mean error 0.0016 per pixel in 7.9 s,
-/// against 0.0012 for a query per sample in 48 s; under the area light 0.0055 against 0.0052.
-/// On the strand lattice alone 2 footprints gave 0.0015 in 2.3x the time of 4, 6 the error of
-/// 4; 8 footprints on surfaces gave 0.0018.
+/// down to a power of two), along strands and on surfaces. On the built-in scene at 180x122
+/// and 16 spp, against converged Embree images: under AO mean error 0.0015 per pixel in 8.8 s,
+/// against 0.0012 for a query per sample in 48 s; under the area light 0.0055 in 13.1 s
+/// against 0.0052 in 55 s. On the strand lattice 2 footprints gave 0.0015 in 2.3x the time of
+/// 4, 6 the error of 4; 8 footprints on surfaces gave 0.0018.
 const CACHE_SPACING_PIXELS: f32 = 4.0;
 
 /// Everything a render thread reads.
@@ -763,11 +763,6 @@ impl Renderer {
         }
     }
 
-    /// Render the image on the current rayon pool. Rows are the unit of
-    /// work: about as long as each other once rayon steals, and each thread keeps its own
-    /// workspace across the rows it takes. The result does not depend on the number of threads
-    /// (nor, with the cache, on which thread fills a record first: a record depends only on
-    /// where it lies).
     /// The cache the samples read, if this render takes one.
     fn new_cache(&self) -> Result<Option<Cache>, String> {
         self.cache
@@ -784,6 +779,11 @@ impl Renderer {
             .map_err(|e| e.to_string())
     }
 
+    /// Render the image on the current rayon pool. Rows are the unit of
+    /// work: about as long as each other once rayon steals, and each thread keeps its own
+    /// workspace across the rows it takes. The result does not depend on the number of threads
+    /// (nor, with the cache, on which thread fills a record first: a record depends only on
+    /// where it lies).
     fn render(
         &self,
         cache: Option<&Cache>,

@@ -26,11 +26,12 @@
 //!   shading normal near the record's (`E(n) = n · E⃗`): an interpolated normal shades smooth.
 //!
 //! A record depends only on its key (the spacing's power-of-two level, the lattice vertex, or
-//! the strand and the step along it, or a surface's triangle, side and lattice index) and on what the cache was built with, never on the sample that asked first:
-//! records are filled on demand by whichever thread meets them, and the image is the same for
-//! any thread count, tile order or sample order. The spacing is the host's (typically the
-//! pixel's footprint at the primitive's distance), rounded down to a power of two so that
-//! samples at similar footprints share records.
+//! the strand and the step along it, or a surface's triangle, side and lattice index) and on
+//! what the cache was built with, never on the sample that asked first: records are filled on
+//! demand by whichever thread meets them, and the image is the same for any thread count, tile
+//! order or sample order. The spacing is the host's (typically the pixel's footprint at the
+//! primitive's distance), rounded down to a power of two so that samples at similar footprints
+//! share records.
 //!
 //! Memory is bounded by [`CacheOptions::max_bytes`]: past it, records are computed for the
 //! sample that needs them and not kept (slower, and the same image).
@@ -160,13 +161,19 @@ enum Key {
 
 #[derive(Clone, Debug)]
 enum Record {
-    /// The record's point (its frame's), a scale and the mean `V · L` per bin over the scale,
-    /// hemisphere 0's bins then hemisphere 1's, in half precision (11 significant bits: a
-    /// relative rounding of 2^-11, below the igloo's own error; the scale, the brightest
-    /// value, keeps any light within half precision's range): RGB, or one value a bin where
-    /// every bin is grey (white light).
-    /// And the light it receives in all, `Σ (r + g + b) ω` over the bins, to compare records.
-    Strand(ShadingPoint, f32, f32, Arc<[f16]>),
+    Strand {
+        /// The record's point (its frame's).
+        at: ShadingPoint,
+        /// The brightest bin's value, which `halves` are relative to (so that any light stays
+        /// within half precision's range).
+        scale: f32,
+        /// The light it receives in all, `Σ (r + g + b) ω` over the bins, to compare records.
+        total: f32,
+        /// The mean `V · L` per bin over `scale`, hemisphere 0's bins then hemisphere 1's, in
+        /// half precision (11 significant bits: a relative rounding of 2^-11, below the
+        /// igloo's own error): RGB, or one value a bin where every bin is grey (white light).
+        halves: Arc<[f16]>,
+    },
     /// Vector irradiance per colour channel.
     Surface([Vec3; 3]),
 }
@@ -177,7 +184,7 @@ impl Record {
         const ENTRY: usize = std::mem::size_of::<(Key, Record)>() + 8;
         ENTRY
             + match self {
-                Record::Strand(_, _, _, bins) => std::mem::size_of_val::<[f16]>(bins) + 16,
+                Record::Strand { halves, .. } => std::mem::size_of_val::<[f16]>(halves) + 16,
                 Record::Surface(_) => 0,
             }
     }
@@ -402,7 +409,7 @@ impl Cache {
         let d = s.p1 - s.p0;
         let p = s.p0 + d * sample.u.clamp(0.0, 1.0);
         let axis = d.normalize_or(Vec3::Y);
-        let (top, _) = lattice_level(sample.spacing, p)?;
+        let (top, spacing) = lattice_level(sample.spacing, p)?;
         // Three 10-bit uniforms in (0, 1), one per axis: corner + 1 along an axis with the
         // sample's fraction of the cell along it.
         let h = hash::hash2(hash::hash2(sample.segment, sample.u.to_bits()), top as u32);
@@ -412,7 +419,6 @@ impl Cache {
             (h >> 20 & 1023) as f32,
         ) * (1.0 / 1024.0)
             + 1.0 / 2048.0;
-        let spacing = (top as f32).exp2();
         let x = p / spacing;
         let base = x.floor();
         let key = |corner: Vec3| Key::Lattice {
@@ -431,7 +437,7 @@ impl Cache {
             let mut seen = [0.0f32; 8];
             for (c, seen) in seen.iter_mut().enumerate() {
                 let o = Vec3::new((c & 1) as f32, (c >> 1 & 1) as f32, (c >> 2 & 1) as f32);
-                let Record::Strand(_, _, total, _) = corner_record(base + o, scratch)? else {
+                let Record::Strand { total, .. } = corner_record(base + o, scratch)? else {
                     unreachable!("strand keys hold strand records")
                 };
                 *seen = total;
@@ -444,7 +450,10 @@ impl Cache {
             let corner = base + Vec3::select(xi.cmplt(x - base), Vec3::ONE, Vec3::ZERO);
             corner_record(corner, scratch)?
         };
-        let Record::Strand(at, scale, _, radiance) = &record else {
+        let Record::Strand {
+            at, scale, halves, ..
+        } = &record
+        else {
             unreachable!("strand keys hold strand records")
         };
         let frame = Frame::new(at.position, at.axis, self.opts.seed, self.opts.rotate_frame);
@@ -474,11 +483,11 @@ impl Cache {
             }));
         }
         scratch.radiance.clear();
-        if radiance.len() == scratch.bins.len() {
-            let grey = radiance.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
+        if halves.len() == scratch.bins.len() {
+            let grey = halves.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
             scratch.radiance.extend(grey);
         } else {
-            let rgb = radiance
+            let rgb = halves
                 .chunks_exact(3)
                 .map(|c| Vec3::new(c[0].to_f32(), c[1].to_f32(), c[2].to_f32()) * *scale);
             scratch.radiance.extend(rgb);
@@ -702,7 +711,12 @@ impl Cache {
                 .enumerate()
                 .map(|(i, b)| b.element_sum() * self.bins[i % per].solid_angle)
                 .sum();
-            Record::Strand(point, scale, total, halves)
+            Record::Strand {
+                at: point,
+                scale,
+                total,
+                halves,
+            }
         })
     }
 }

@@ -6,6 +6,7 @@
 
 use crate::process::{self, RenderTiming, Tools};
 use crate::report::Row;
+use igloo::io::Image;
 use std::path::{Path, PathBuf};
 
 /// Samples per pixel of every image.
@@ -70,13 +71,15 @@ fn render(tools: &Tools, base: &[String], extra: &[&str], out: &Path) -> Result<
     })
 }
 
-/// Mean absolute difference per pixel (of the RGB mean) and the same over 8x8-pixel blocks.
-fn errors(image: &Path, reference: &Path) -> Result<(f64, f64), String> {
-    let load = |p: &Path| {
-        igloo::io::image::load_exr(p, &igloo::io::LoadLimits::default())
-            .map_err(|e| format!("cannot read `{}`: {e}", p.display()))
-    };
-    let (a, r) = (load(image)?, load(reference)?);
+fn load(path: &Path) -> Result<Image, String> {
+    igloo::io::image::load_exr(path, &igloo::io::LoadLimits::default())
+        .map_err(|e| format!("cannot read `{}`: {e}", path.display()))
+}
+
+/// Mean absolute difference per pixel (of the RGB mean) from `r` and the same over 8x8-pixel
+/// blocks.
+fn errors(image: &Path, r: &Image) -> Result<(f64, f64), String> {
+    let a = load(image)?;
     if (a.width, a.height) != (r.width, r.height) {
         return Err("the image and its reference differ in size".to_string());
     }
@@ -164,7 +167,7 @@ fn measure(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Result<Row, String
         ]
         .map(String::from),
     );
-    let reference = reference(tools, &base, &dir, &key)?;
+    let reference = load(&reference(tools, &base, &dir, &key)?)?;
     let cached = render(
         tools,
         &base,

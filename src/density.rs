@@ -17,6 +17,18 @@
 //! `finite_width_factor`; with the strands' mean opacity and width, against a cone at least
 //! as wide as a face of [`CALIBRATION_FACES`]). Without it the far field was too bright
 //! against Embree by 0.001 to 0.003 AO.
+//!
+//! A face's visibility is the mean of `exp(-τ)` over the rays inside its cone, and `exp` is
+//! convex: where the hair is clumped, or the cone straddles the edge of a lock, the rays that
+//! pass between the clumps keep more light than `exp(-mean τ)` gives, and that far field
+//! was too dark (on the ground under straight.hair's 10,000 clumped strands by 0.016 AO). So
+//! every voxel above level 0 also holds how much the density around it varies across a
+//! line through it ([`spread`]), beyond the variation that strands placed independently give
+//! (they overlap as a product of layers, which is what the mean already gives). Along a cone
+//! the steps' variances add up to a variance `v` of `τ`, and the face's depth is that of a
+//! gamma-distributed `τ` of mean `m`: `(m² / v) ln(1 + v / m)` ([`effective_depth`]). On the
+//! ground under straight.hair this took the bias from -0.013 to 0.000
+//! (`tests/reference_clumped.rs`).
 
 use crate::math::{outer, Tensor};
 use crate::primitives::Segment;
@@ -42,8 +54,9 @@ pub struct DensityGrid {
     mean_width: f32,
 }
 
-/// One voxel above level 0: `(σ, xx, yy, zz)` and `(xy, xz, yz, 0)`, its density and the
-/// mean direction tensor of what it holds, as two aligned four-lane loads.
+/// One voxel above level 0: `(σ, xx, yy, zz)` and `(xy, xz, yz, W)`, its density, the mean
+/// direction tensor of what it holds and its spread `W` ([`spread`]), as two aligned four-lane
+/// loads.
 #[derive(Clone, Copy, Debug)]
 struct Voxel {
     a: Vec4,
@@ -215,16 +228,19 @@ impl DensityGrid {
         } else {
             (0.0, 0.0)
         };
+        let spread = spread(&levels, &offsets, &sigma, voxel, mean_opacity * mean_width);
         // Pack levels 1 and up: tensor `j` belongs with density `n0 + j`.
         let n0 = offsets[1].0 as usize;
         let voxels = tensor
             .iter()
             .zip(&sigma[n0..])
-            .map(|(t, &s)| Voxel {
+            .zip(&spread)
+            .map(|((t, &s), &w)| Voxel {
                 a: Vec4::new(s, t[0], t[1], t[2]),
-                b: Vec4::new(t[3], t[4], t[5], 0.0),
+                b: Vec4::new(t[3], t[4], t[5], w),
             })
             .collect();
+        drop(spread);
         drop(tensor);
         sigma.truncate(n0);
         sigma.shrink_to_fit();
@@ -326,8 +342,10 @@ impl DensityGrid {
 
     /// Optical depth `∫ σ(x + t v, v) dt` along unit direction `v` from `x`, from the start of
     /// `schedule` to `t1`, through the schedule's steps (the cone it was made for), each
-    /// sampling the voxel at its middle and scaled by its finite-width factor. A schedule
-    /// that ends before `t1` ends the integral. One lane of [`DensityGrid::optical_depths`].
+    /// sampling the voxel at its middle and scaled by its finite-width factor: the depth whose
+    /// `exp(-τ)` is the cone's mean transmittance, with the spread of the depths of the rays
+    /// inside it ([`effective_depth`]). A schedule that ends before `t1` ends the integral.
+    /// One lane of [`DensityGrid::optical_depths`].
     pub fn optical_depth(&self, x: Vec3, v: Vec3, t1: f32, schedule: &ConeSchedule) -> f32 {
         let mut t = [0.0; LANES];
         t[0] = t1;
@@ -391,7 +409,8 @@ impl DensityGrid {
             Vec4::from_array(gz),
         );
         let w = w.map(Vec4::from_array);
-        let mut tau = Vec4::ZERO;
+        // The mean depth, and its variance across the cone: the steps', as independent.
+        let (mut tau, mut var) = (Vec4::ZERO, Vec4::ZERO);
         // The steps that begin before the farthest `t1`, from the one the nearest ray enters
         // the box in (a ray from outside: rare, shading points lie among the strands). Every
         // step is clamped to each lane's range, so only a lane's first can begin before its
@@ -454,11 +473,37 @@ impl DensityGrid {
                     + k[3] * w[3]
                     + k[4] * w[4]
                     + k[5] * w[5];
-                tau += s * (Vec4::ONE - q).max(Vec4::ZERO).sqrt() * (b - a) * corr;
+                let across = (Vec4::ONE - q).max(Vec4::ZERO);
+                let len = (b - a) * corr;
+                tau += s * across.sqrt() * len;
+                // Level 0 reads level 1's records for its tensor, and has no spread of its own.
+                if run.level > 0 {
+                    var += k1.w_axis * across * len * len;
+                }
             }
             first = stop;
         }
-        tau.to_array()
+        let (tau, var) = (tau.to_array(), var.to_array());
+        std::array::from_fn(|i| effective_depth(tau[i], var[i]))
+    }
+}
+
+/// `-ln E[exp(-τ)]` for an optical depth `τ` of mean `m` and variance `v`, taken as gamma
+/// distributed: `(m² / v) ln(1 + v / m)`. It is `m` as `v -> 0` and below `m` above; a
+/// gamma keeps `τ >= 0` and has this closed form (Vicini et al. 2021 survey such
+/// non-exponential transmittances of correlated media).
+#[inline]
+fn effective_depth(m: f32, v: f32) -> f32 {
+    // Below this relative variance the correction is under 1e-6 of the depth.
+    if !(m > 0.0 && v > 2e-6 * m * m) {
+        return m;
+    }
+    // A variance that overflows (densities near f32's range) gives NaN: keep the mean's depth.
+    let d = m * m / v * (v / m).ln_1p();
+    if d.is_finite() {
+        d
+    } else {
+        m
     }
 }
 
@@ -541,6 +586,87 @@ pub(crate) fn finite_width_factor(alpha: f32, f: f32) -> f32 {
     }
     // An opaque strand over the whole face would need an infinite depth: 1e-3 transmittance.
     -(1.0 - x.min(0.999)).ln() / (alpha * f)
+}
+
+/// The share of a voxel's spread that strands placed independently of each other give, and
+/// which [`spread`] leaves out: pieces of strand of mass `m = α w ℓ` scattered at random make
+/// a density of variance `σ E[m²] / (E[m] s³) = κ σ α w / s²` in a cube of side `s`, where
+/// `E[ℓ²] = κ s E[ℓ]` for the lengths `ℓ` of strand inside it. Straight chords of a cube give
+/// `κ` about 1; strands that bend or cross a voxel more than once leave longer pieces. 2 is
+/// measured against Embree: on the ground under straight.hair (`tests/reference_clumped.rs`)
+/// 1 gave a bias of +0.0014 and 2 +0.0001, and on the test suite's images both the same
+/// within 0.0001; 0 (all of the variance counted) made the curly ball's ground 0.006 too
+/// bright.
+const SHOT_CHORD: f32 = 2.0;
+
+/// The spread `W` each voxel of levels 1 and up holds (in the tensors' order): the variance,
+/// across a cone that reads that level, of the mean density along a line through one voxel,
+/// beyond what strands placed independently give. A cone adds its steps' variances as
+/// independent: a step is one cone width long, about the size of the locks and gaps that make
+/// the spread. (Taken instead as the same deviation all along the cone, as under a sheet, the
+/// ground under straight.hair came out 0.019 too bright.) With `Var₈` the variance of a voxel's
+/// eight children's densities, less their independent strands' share
+/// (`SHOT_CHORD σ α w / s²`, `s` a child's side), a voxel's own spread is
+/// `S_i = (Var₈ + mean₈ S_{i-1}) / 2` with `S_0 = 0`: a line crosses two children, each
+/// of whose variations it averages with the other's, and so on down the levels. A cone that
+/// reads level `i` is one to two of its voxels wide, so it spans the variation between them
+/// too: a voxel holds its parent's `S_{i+1}` (the top level, a single voxel, its own).
+fn spread(
+    levels: &[LevelIndex],
+    offsets: &[(u32, u32)],
+    sigma: &[f32],
+    voxel: f32,
+    alpha_width: f32,
+) -> Vec<f32> {
+    let size = |l: &LevelIndex| (l.dims.x * l.dims.y * l.dims.z) as usize;
+    let total = offsets.last().map_or(0, |o| o.1 as usize) + levels.last().map_or(0, size);
+    let mut own = vec![0.0f32; total];
+    let mut squares = Vec::new();
+    // Each child's index in its level's records and its parent's, level by level: `for_children`
+    // calls `f(child, parent)` for every voxel of level `i - 1` (flat, each in its own level).
+    let for_children = |i: usize, f: &mut dyn FnMut(usize, usize)| {
+        let (from, to) = (levels[i - 1], levels[i]);
+        for z in 0..from.dims.z {
+            for y in 0..from.dims.y {
+                for x in 0..from.dims.x {
+                    let k = ((z * from.dims.y + y) * from.dims.x + x) as usize;
+                    let j = (((z / 2) * to.dims.y + y / 2) * to.dims.x + x / 2) as usize;
+                    f(k, j);
+                }
+            }
+        }
+    };
+    for i in 1..levels.len() {
+        let below = &sigma[offsets[i - 1].0 as usize..];
+        let here = &sigma[offsets[i].0 as usize..];
+        let n = size(&levels[i]);
+        let (own_below, own_here) = own.split_at_mut(offsets[i].1 as usize);
+        // Level 0 has no spread; level 1's starts at 0 in `own`.
+        let own_below = (i > 1).then(|| &own_below[offsets[i - 1].1 as usize..]);
+        let own_here = &mut own_here[..n];
+        squares.clear();
+        squares.resize(n, 0.0f32);
+        for_children(i, &mut |k, j| {
+            squares[j] += below[k] * below[k];
+            if let Some(b) = own_below {
+                own_here[j] += b[k];
+            }
+        });
+        let child = voxel * (1u32 << (i - 1)) as f32;
+        let shot = SHOT_CHORD * alpha_width / (child * child);
+        for j in 0..n {
+            let mean = here[j];
+            let var = (squares[j] / 8.0 - mean * mean - shot * mean).max(0.0);
+            own_here[j] = 0.5 * (var + own_here[j] / 8.0);
+        }
+    }
+    // Each voxel takes its parent's.
+    let mut w = own.clone();
+    for i in 1..levels.len() - 1 {
+        let (at, up) = (offsets[i].1 as usize, offsets[i + 1].1 as usize);
+        for_children(i + 1, &mut |k, j| w[at + k] = own[up + j]);
+    }
+    w
 }
 
 /// Halve a level's resolution by averaging 2x2x2 blocks (σ by volume, the tensor by mass):
@@ -803,5 +929,102 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// `grid` with every voxel's spread set to 0: the far field that takes each cone's
+    /// density as even across it.
+    fn without_spread(grid: &DensityGrid) -> DensityGrid {
+        let mut even = grid.clone();
+        even.voxels.iter_mut().for_each(|v| v.b.w = 0.0);
+        even
+    }
+
+    /// Short segments in random places and directions across the unit cube, `width` wide.
+    fn random_segments(n: usize, width: f32, opacity: f32) -> Vec<Segment> {
+        let mut h = 3u32;
+        let mut next = || {
+            h = crate::hash::hash2(h, 11);
+            crate::hash::unit_float(h)
+        };
+        (0..n)
+            .map(|_| {
+                let p0 = Vec3::new(next(), next(), next());
+                let d = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize_or(Vec3::X);
+                Segment {
+                    p0,
+                    p1: p0 + d * 0.04,
+                    width,
+                    opacity,
+                }
+            })
+            .collect()
+    }
+
+    /// Strands placed independently of each other overlap as a product of layers, which the
+    /// mean depth already gives: the spread that their chance placement leaves in the voxels
+    /// is not counted, and wide cones keep (nearly) the even depth.
+    #[test]
+    fn independent_strands_keep_their_mean_depth() {
+        let segs = random_segments(40_000, 2e-3, 0.5);
+        let grid = DensityGrid::new(&segs, 64);
+        let even = without_spread(&grid);
+        let x = Vec3::new(0.5, 0.5, 0.5);
+        for (cone, v) in [
+            (0.1, Vec3::X),
+            (0.3, Vec3::Y),
+            (0.6, Vec3::new(1.0, 1.0, 1.0).normalize()),
+        ] {
+            let got = depth(&grid, x, v, 0.02, f32::INFINITY, cone);
+            let want = depth(&even, x, v, 0.02, f32::INFINITY, cone);
+            assert!(want > 0.3, "the test needs a dense medium: depth {want}");
+            assert!(
+                got <= want && got > 0.97 * want,
+                "cone {cone}: {got} vs even {want}"
+            );
+        }
+    }
+
+    /// Locks with gaps between them, the size of a cone's width: the cone's rays that pass
+    /// between the locks keep their light, and the cone transmits more than its mean depth
+    /// gives.
+    #[test]
+    fn light_passes_between_locks() {
+        // Strands along x, packed into bands of z a quarter of the cube thick, one band in
+        // two: rays along y through a band meet the whole density, those between none.
+        let (w, alpha) = (1e-3, 0.5);
+        let mut segs = Vec::new();
+        for j in 0..64 {
+            for k in 0..64 {
+                let (y, z) = ((j as f32 + 0.5) / 64.0, (k as f32 + 0.5) / 64.0);
+                if (z * 4.0) as u32 % 2 == 1 {
+                    continue;
+                }
+                segs.extend((0..8).map(|i| Segment {
+                    p0: Vec3::new(i as f32 / 8.0, y, z),
+                    p1: Vec3::new((i + 1) as f32 / 8.0, y, z),
+                    width: w,
+                    opacity: alpha,
+                }));
+            }
+        }
+        // Fix the grid's bounds at the unit cube.
+        segs.extend([Vec3::ZERO, Vec3::ONE].map(|p| Segment {
+            p0: p,
+            p1: p + Vec3::X * 1e-3,
+            width: w,
+            opacity: alpha,
+        }));
+        let grid = DensityGrid::new(&segs, 32);
+        let even = without_spread(&grid);
+        // From below the cube, up through it: the cone is one to two bands wide in the cube.
+        let x = Vec3::new(0.5, -1.0, 0.5);
+        let got = depth(&grid, x, Vec3::Y, 0.0, f32::INFINITY, 0.3);
+        let want = depth(&even, x, Vec3::Y, 0.0, f32::INFINITY, 0.3);
+        // Through a band the depth is 64² w α = 2 (the sheets of this test keep a ray in its
+        // band or gap all the way, where locks of real hair are tubes that a ray leaves), so
+        // the cone's true transmittance is about (1 + e⁻²) / 2: the spread recovers part of
+        // that, 6% of the depth here.
+        assert!(want > 0.8, "the test needs a dense medium: depth {want}");
+        assert!(got < 0.96 * want, "{got} vs even {want}");
     }
 }

@@ -288,10 +288,12 @@ const ROWS: [Row; 3] = [
         faces: 256,
         density: true,
         limit: [0.01, 0.02],
-        // Measured 0.00475, 0.00319, 0.00314 (bias +0.0047, +0.0003, +0.0025): since the cone
-        // steps count strands of finite width (density::finite_width_factor) and are one cone
-        // width long, not 1.5; before both 0.00519, 0.00492, 0.00516 (bias +0.0051, +0.0042,
-        // +0.0050). The ground is about the F=256 exact row's own bias; the far field's
+        // Measured 0.00487, 0.00311, 0.00246 (bias +0.0048, -0.0002, +0.0019) with the far
+        // field's spread of density across a cone (density::spread); 0.00481, 0.00311,
+        // 0.00246 without (this sparse ball has little spread). Earlier, 0.00475, 0.00319,
+        // 0.00314 once the cone steps count strands of finite width
+        // (density::finite_width_factor) and are one cone width long, not 1.5; before both
+        // 0.00519, 0.00492, 0.00516 (bias +0.0051, +0.0042, +0.0050). The ground is about the F=256 exact row's own bias; the far field's
         // sampling phase (the steps of a point outside the grid's box start at the box, for
         // every face) moves it by about 0.001.
         bound: [0.0065, 0.0045, 0.0045],

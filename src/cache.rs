@@ -431,9 +431,10 @@ impl Cache {
             })
         };
         // Where the cell's corners differ by more than `strand_contrast` (the surface of dense
-        // hair, where light falls off within a strand's width), the sample's own strand.
+        // hair, where light falls off within a strand's width), the sample's own strand; and
+        // beyond the lattice's reach, where its vertices' coordinates would not fit their keys.
         let sc = self.config.strand_contrast;
-        let own_strand = sc == 0.0 || {
+        let own_strand = sc == 0.0 || !within_lattice(x) || {
             let mut seen = [0.0f32; 8];
             for (c, seen) in seen.iter_mut().enumerate() {
                 let o = Vec3::new((c & 1) as f32, (c >> 1 & 1) as f32, (c >> 2 & 1) as f32);
@@ -745,6 +746,14 @@ fn lattice_level(spacing: f32, p: Vec3) -> Result<(i32, f32), Error> {
         s *= 2.0;
     }
     Ok((l, s))
+}
+
+/// Whether lattice coordinates `x` (a point over its level's spacing) lie within the range
+/// whose vertices the keys hold exactly: [`lattice_level`] coarsens to keep them within `2^20`
+/// spacings, up to its coarsest level, beyond which a point (within `f32`'s range, up to
+/// `2^128`) is out of the lattice's reach.
+fn within_lattice(x: Vec3) -> bool {
+    x.abs().max_element() <= (1u32 << 21) as f32
 }
 
 /// `x` in `[0, 1]`, NaN at 0.

@@ -146,6 +146,29 @@
 #define IGLOO_FINE_CONES 32
 
 /**
+ * `igloo_visibility_options_preset`'s quality: 64 faces per hemisphere, about half the
+ * default's time and twice its error.
+ */
+#define IGLOO_QUALITY_PREVIEW 0
+
+/**
+ * `igloo_visibility_options_preset`'s quality: 256 faces, the best equal-error speed-up over
+ * ray tracing on igloo's test suite.
+ */
+#define IGLOO_QUALITY_DEFAULT 1
+
+/**
+ * `igloo_visibility_options_preset`'s quality: 1,024 faces, about two thirds of the default's
+ * error at three times its time.
+ */
+#define IGLOO_QUALITY_FINAL 2
+
+/**
+ * The density grid the presets expect: pass it to `igloo_scene_add_density`.
+ */
+#define IGLOO_PRESET_DENSITY_RESOLUTION 128
+
+/**
  * The most strand vertices a scene holds (all strands together).
  */
 #define IGLOO_MAX_POINTS 268435456
@@ -1170,6 +1193,31 @@ enum IglooStatus igloo_scene_visibility(const struct IglooScene *scene,
  */
 enum IglooStatus igloo_scene_add_density(struct IglooScene *scene,
                                          uint32_t resolution);
+
+/**
+ * Writes a quality preset's options for `scene` to `*out_options`, and its faces per
+ * hemisphere (for `igloo_layout_new`) to `*out_faces` unless that is NULL. `quality` is
+ * `IGLOO_QUALITY_PREVIEW` (64 faces), `IGLOO_QUALITY_DEFAULT` (256) or `IGLOO_QUALITY_FINAL`
+ * (1,024); all three use the density far field from 0.1 / 1.8 of the hair's radius (half the
+ * diagonal of its bounding box) on, with at most 64 segments projected one by one per point.
+ * These are the render host's defaults and `--quality` presets, measured against Embree in
+ * docs/accuracy.md. The scene must have a density grid (`igloo_scene_add_density`, with
+ * `IGLOO_PRESET_DENSITY_RESOLUTION`); a scene without strands gets the exact options of
+ * `igloo_visibility_options_default`, as it has nothing to aggregate. Change any field
+ * afterwards (flags such as `IGLOO_STRAND_POINT` are per point).
+ *
+ * Returns `IGLOO_OK`; `IGLOO_ERROR_NULL_POINTER` (`scene` or `out_options`);
+ * `IGLOO_ERROR_INVALID_ARGUMENT` for an unknown `quality`, or a scene with strands but no
+ * density grid. Outputs are written only on `IGLOO_OK`. Thread-safe.
+ *
+ * # Safety
+ * `scene` must be NULL or live; `out_options` NULL or writable storage for one
+ * `IglooVisibilityOptions`; `out_faces` NULL or writable storage for one `uint32_t`.
+ */
+enum IglooStatus igloo_visibility_options_preset(const struct IglooScene *scene,
+                                                 uint32_t quality,
+                                                 struct IglooVisibilityOptions *out_options,
+                                                 uint32_t *out_faces);
 
 /**
  * Number of strand segments in `scene` (0 for NULL). Thread-safe.

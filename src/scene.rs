@@ -156,10 +156,25 @@ impl Scene {
         self.density.as_ref()
     }
 
+    /// Half the diagonal of the strands' bounding box (their segments' end points), the
+    /// length [`Options::preset`] scales its distances by; 0 without strands.
+    pub fn hair_radius(&self) -> f32 {
+        let (lo, hi) = self.segments.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), s| (lo.min(s.p0).min(s.p1), hi.max(s.p0).max(s.p1)),
+        );
+        if self.segments.is_empty() {
+            0.0
+        } else {
+            0.5 * (hi - lo).length()
+        }
+    }
+
     /// Number of segments.
     pub fn segment_count(&self) -> usize {
         self.segments.len()
     }
+
     /// Number of triangles.
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()

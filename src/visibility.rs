@@ -43,4 +43,7 @@
 
 pub(crate) use crate::coverage::clip_polygon_above;
 pub use crate::primitives::{PointKind, Segment, ShadingPoint, Triangle};
-pub use crate::query::{visibility_brute_force, CoverageRule, Model, Options, Stats, Workspace};
+pub use crate::query::{
+    visibility_brute_force, CoverageRule, Model, Options, Quality, Stats, Workspace,
+    PRESET_DENSITY_BEYOND, PRESET_DENSITY_RESOLUTION, PRESET_NEAR_SEGMENTS,
+};

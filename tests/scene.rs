@@ -4,7 +4,8 @@
 use glam::Vec3;
 use igloo::{
     ambient_occlusion, visibility_brute_force, HairBallParams, Layout, LayoutParams, Options,
-    PointKind, Scene, Segment, ShadingPoint, Strands, Triangle, Workspace,
+    PointKind, Quality, Scene, Segment, ShadingPoint, Strands, Triangle, Workspace,
+    PRESET_DENSITY_BEYOND, PRESET_NEAR_SEGMENTS,
 };
 use proptest::prelude::*;
 
@@ -704,4 +705,40 @@ fn a_point_inside_a_closed_mesh_is_dark() {
         .collect();
     assert!(ao(&open, inside) > 0.99);
     assert!(ao(&two_sided, inside) < 1e-4);
+}
+
+/// The presets' distances scale with the hair, half its bounding box's diagonal: the built-in
+/// ball counted at radius 1.8 gets the render host's 0.1; without hair, the exact defaults.
+#[test]
+fn presets_scale_with_the_hair() {
+    let strands = Strands {
+        points: vec![Vec3::new(-1.0, 0.0, 3.0), Vec3::new(1.0, 2.0, 4.0)],
+        counts: vec![2],
+        widths: vec![0.01; 2],
+        opacities: vec![1.0],
+    };
+    let scene = Scene::new(strands, Vec::new()).unwrap();
+    assert_eq!(scene.hair_radius(), 1.5);
+    let o = Options::preset(scene.hair_radius());
+    assert_eq!(o.density_beyond, Some(1.5 * PRESET_DENSITY_BEYOND));
+    assert_eq!(o.near_segments, Some(PRESET_NEAR_SEGMENTS));
+    assert_eq!(
+        Options {
+            density_beyond: None,
+            near_segments: None,
+            ..o
+        },
+        Options::default()
+    );
+    assert_eq!(Options::preset(1.8).density_beyond, Some(0.1));
+    let empty = Scene::new(Strands::default(), Vec::new()).unwrap();
+    assert_eq!(empty.hair_radius(), 0.0);
+    for r in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        assert_eq!(Options::preset(r), Options::default(), "radius {r}");
+    }
+    assert_eq!(
+        [Quality::Preview, Quality::Default, Quality::Final].map(Quality::faces),
+        [64, 256, 1024]
+    );
+    assert_eq!(Quality::default(), Quality::Default);
 }

@@ -9,15 +9,17 @@ pub mod args;
 pub mod camera;
 pub mod scene;
 
-/// The render host's faces per hemisphere (`--faces`).
-pub const FACES: u32 = 256;
-/// Voxels along the longest side of the density grid (128: ~18 MB for the built-in scene).
-pub const DENSITY_RESOLUTION: u32 = 128;
+/// The render host's faces per hemisphere (`--faces`): the default preset's.
+pub const FACES: u32 = igloo::Quality::Default.faces();
+/// Voxels along the longest side of the density grid: the presets'.
+pub const DENSITY_RESOLUTION: u32 = igloo::PRESET_DENSITY_RESOLUTION;
+/// The hair's radius as the hosts count it for the built-in ball, whose distances (`--density`)
+/// are in its own units: half its bounding box's diagonal is larger, but the ball's defaults were
+/// measured at this radius.
+pub const BUILTIN_HAIR_RADIUS: f32 = 1.8;
 /// The render host's `--density`: the far field from the density grid beyond this distance,
 /// in units of the hair's radius / 1.8 (the built-in ball's radius) for scenes other than the
-/// built-in ball.
-pub const DENSITY_BEYOND: f32 = 0.1;
-/// Most segments projected one by one per shading point (`--near`, `Options::near_segments`):
-/// 64 leaves the built-in scene's error as it is (mean |ΔAO| against every segment projected
-/// 0.0022 either way) and keeps the cost per point nearly flat as the hair grows denser.
-pub const NEAR_SEGMENTS: u32 = 64;
+/// built-in ball: the presets' ([`igloo::Options::preset`]).
+pub const DENSITY_BEYOND: f32 = igloo::PRESET_DENSITY_BEYOND * BUILTIN_HAIR_RADIUS;
+/// Most segments projected one by one per shading point (`--near`): the presets'.
+pub const NEAR_SEGMENTS: u32 = igloo::PRESET_NEAR_SEGMENTS;

@@ -30,7 +30,7 @@ use igloo::io::SceneDescription;
 use igloo::lighting::Lighting;
 use igloo::shading::{Fiber, KajiyaKay, Material};
 use igloo::{
-    Cache, CacheOptions, CacheScratch, CacheStats, Layout, LayoutParams, Options, Scene,
+    Cache, CacheOptions, CacheScratch, CacheStats, Layout, LayoutParams, Options, Quality, Scene,
     ShadingPoint, StrandSample, SurfaceSample, Workspace, WorldFace,
 };
 use rayon::prelude::*;
@@ -356,7 +356,11 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
                 a.faces = args::one_of(
                     flag,
                     v,
-                    &[("preview", 64), ("default", FACES), ("final", 1024)],
+                    &[
+                        ("preview", Quality::Preview.faces()),
+                        ("default", Quality::Default.faces()),
+                        ("final", Quality::Final.faces()),
+                    ],
                 )?
             }
             "--faces" => a.faces = args::whole(flag, v, 1, igloo::MAX_FACES)?,

@@ -45,12 +45,14 @@ pub use lighting::{
 pub use options::{
     igloo_visibility_options_default, IglooVisibilityOptions, IGLOO_COUNT_HIDDEN_STRANDS,
     IGLOO_COVERAGE_EVEN, IGLOO_FINE_CONES, IGLOO_FIXED_FRAME, IGLOO_MODEL_PAPER,
-    IGLOO_STRAND_POINT,
+    IGLOO_PRESET_DENSITY_RESOLUTION, IGLOO_QUALITY_DEFAULT, IGLOO_QUALITY_FINAL,
+    IGLOO_QUALITY_PREVIEW, IGLOO_STRAND_POINT,
 };
 pub use scene::{
     igloo_scene_add_density, igloo_scene_free, igloo_scene_new, igloo_scene_segment_count,
-    igloo_scene_triangle_count, igloo_scene_visibility, IglooMesh, IglooScene, IglooStrands,
-    IGLOO_MAX_POINTS, IGLOO_MAX_TRIANGLES, IGLOO_MESH_TWO_SIDED, IGLOO_NO_STRAND,
+    igloo_scene_triangle_count, igloo_scene_visibility, igloo_visibility_options_preset, IglooMesh,
+    IglooScene, IglooStrands, IGLOO_MAX_POINTS, IGLOO_MAX_TRIANGLES, IGLOO_MESH_TWO_SIDED,
+    IGLOO_NO_STRAND,
 };
 pub use shade::{
     igloo_material_default, igloo_shade, IglooMaterial, IGLOO_MATERIAL_FIBER,

@@ -1,7 +1,7 @@
 //! `IglooVisibilityOptions`: how a visibility query is computed, versioned by its `size`.
 
 use crate::boundary::{guard, Failure};
-use igloo_core::{CoverageRule, Model, Options};
+use igloo_core::{CoverageRule, Model, Options, Quality};
 use std::mem::size_of;
 
 /// Flag: the shading point lies on a strand. Its igloo is two hemispheres, around `+normal`
@@ -29,6 +29,18 @@ pub const IGLOO_COUNT_HIDDEN_STRANDS: u32 = 16;
 /// Closes most of the far field's darkening over clumped hair with gaps seen from a surface.
 /// Without it the cones follow the layout's faces.
 pub const IGLOO_FINE_CONES: u32 = 32;
+
+/// `igloo_visibility_options_preset`'s quality: 64 faces per hemisphere, about half the
+/// default's time and twice its error.
+pub const IGLOO_QUALITY_PREVIEW: u32 = 0;
+/// `igloo_visibility_options_preset`'s quality: 256 faces, the best equal-error speed-up over
+/// ray tracing on igloo's test suite.
+pub const IGLOO_QUALITY_DEFAULT: u32 = 1;
+/// `igloo_visibility_options_preset`'s quality: 1,024 faces, about two thirds of the default's
+/// error at three times its time.
+pub const IGLOO_QUALITY_FINAL: u32 = 2;
+/// The density grid the presets expect: pass it to `igloo_scene_add_density`.
+pub const IGLOO_PRESET_DENSITY_RESOLUTION: u32 = 128;
 
 const KNOWN_FLAGS: u32 = IGLOO_STRAND_POINT
     | IGLOO_MODEL_PAPER
@@ -151,6 +163,29 @@ pub unsafe extern "C" fn igloo_visibility_options_default(out: *mut IglooVisibil
     })
 }
 
+/// The core's quality for a C `quality` value.
+pub(crate) fn quality(quality: u32) -> Result<Quality, Failure> {
+    match quality {
+        IGLOO_QUALITY_PREVIEW => Ok(Quality::Preview),
+        IGLOO_QUALITY_DEFAULT => Ok(Quality::Default),
+        IGLOO_QUALITY_FINAL => Ok(Quality::Final),
+        _ => Err(Failure::invalid(format!(
+            "quality must be IGLOO_QUALITY_PREVIEW (0), IGLOO_QUALITY_DEFAULT (1) or \
+             IGLOO_QUALITY_FINAL (2), got {quality}"
+        ))),
+    }
+}
+
+/// The presets' options ([`Options::preset`]) for hair of radius `hair_radius`, in C's terms.
+pub(crate) fn preset(hair_radius: f32) -> IglooVisibilityOptions {
+    let core = Options::preset(hair_radius);
+    IglooVisibilityOptions {
+        density_beyond: core.density_beyond.unwrap_or(0.0),
+        near_segments: core.near_segments.unwrap_or(0),
+        ..IglooVisibilityOptions::default()
+    }
+}
+
 /// A query's options in the core's terms, and whether the point is a strand point.
 pub(crate) struct Query {
     pub(crate) options: Options,
@@ -237,6 +272,29 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn presets_are_the_core_presets() {
+        assert_eq!(
+            IGLOO_PRESET_DENSITY_RESOLUTION,
+            igloo_core::PRESET_DENSITY_RESOLUTION
+        );
+        for (c, q) in [
+            (IGLOO_QUALITY_PREVIEW, Quality::Preview),
+            (IGLOO_QUALITY_DEFAULT, Quality::Default),
+            (IGLOO_QUALITY_FINAL, Quality::Final),
+        ] {
+            assert_eq!(quality(c).unwrap(), q);
+        }
+        assert!(quality(3).is_err());
+        // What the C options read back as is the core's preset, for hair and for none.
+        for radius in [1.8, 40.0, 0.0, f32::INFINITY] {
+            let c = preset(radius);
+            // SAFETY: a local struct is readable.
+            let read_back = unsafe { read(&c) }.unwrap().options;
+            assert_eq!(read_back, Options::preset(radius), "radius {radius}");
+        }
+    }
 
     #[test]
     fn defaults_are_the_core_defaults() {

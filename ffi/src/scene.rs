@@ -354,6 +354,59 @@ pub unsafe extern "C" fn igloo_scene_add_density(
     })
 }
 
+/// Writes a quality preset's options for `scene` to `*out_options`, and its faces per
+/// hemisphere (for `igloo_layout_new`) to `*out_faces` unless that is NULL. `quality` is
+/// `IGLOO_QUALITY_PREVIEW` (64 faces), `IGLOO_QUALITY_DEFAULT` (256) or `IGLOO_QUALITY_FINAL`
+/// (1,024); all three use the density far field from 0.1 / 1.8 of the hair's radius (half the
+/// diagonal of its bounding box) on, with at most 64 segments projected one by one per point.
+/// These are the render host's defaults and `--quality` presets, measured against Embree in
+/// docs/accuracy.md. The scene must have a density grid (`igloo_scene_add_density`, with
+/// `IGLOO_PRESET_DENSITY_RESOLUTION`); a scene without strands gets the exact options of
+/// `igloo_visibility_options_default`, as it has nothing to aggregate. Change any field
+/// afterwards (flags such as `IGLOO_STRAND_POINT` are per point).
+///
+/// Returns `IGLOO_OK`; `IGLOO_ERROR_NULL_POINTER` (`scene` or `out_options`);
+/// `IGLOO_ERROR_INVALID_ARGUMENT` for an unknown `quality`, or a scene with strands but no
+/// density grid. Outputs are written only on `IGLOO_OK`. Thread-safe.
+///
+/// # Safety
+/// `scene` must be NULL or live; `out_options` NULL or writable storage for one
+/// `IglooVisibilityOptions`; `out_faces` NULL or writable storage for one `uint32_t`.
+#[no_mangle]
+pub unsafe extern "C" fn igloo_visibility_options_preset(
+    scene: *const IglooScene,
+    quality: u32,
+    out_options: *mut IglooVisibilityOptions,
+    out_faces: *mut u32,
+) -> IglooStatus {
+    boundary(|| {
+        // SAFETY: the caller promises `scene` is NULL or live.
+        let scene = unsafe { object(scene, "scene") }?;
+        let out = out_ptr(out_options, "out_options")?;
+        if !out_faces.is_null() && !out_faces.is_aligned() {
+            return Err(Failure::invalid("out_faces is not aligned"));
+        }
+        let quality = options::quality(quality)?;
+        let radius = scene.inner.hair_radius();
+        let preset = options::preset(radius);
+        if preset.density_beyond > 0.0 && scene.inner.density().is_none() {
+            return Err(Failure::invalid(
+                "the presets use a density grid: call igloo_scene_add_density(scene, \
+                 IGLOO_PRESET_DENSITY_RESOLUTION) first",
+            ));
+        }
+        // SAFETY: both checked non-NULL (or skipped) and aligned; the caller promises they are
+        // writable.
+        unsafe {
+            out.write(preset);
+            if !out_faces.is_null() {
+                out_faces.write(quality.faces());
+            }
+        }
+        Ok(())
+    })
+}
+
 /// Number of strand segments in `scene` (0 for NULL). Thread-safe.
 ///
 /// # Safety

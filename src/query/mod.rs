@@ -26,6 +26,9 @@ mod triangles;
 mod workspace;
 
 pub use brute_force::visibility_brute_force;
-pub use options::{CoverageRule, Model, Options, Stats};
+pub use options::{
+    CoverageRule, Model, Options, Quality, Stats, PRESET_DENSITY_BEYOND, PRESET_DENSITY_RESOLUTION,
+    PRESET_NEAR_SEGMENTS,
+};
 pub(crate) use state::{check_query, Query};
 pub use workspace::Workspace;

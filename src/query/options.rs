@@ -27,6 +27,43 @@ pub enum CoverageRule {
     Even,
 }
 
+/// A named operating point: how finely the igloo is cut, with the far field of
+/// [`Options::preset`]. Measured against Embree on the test suite (docs/accuracy.md): the
+/// error falls roughly as `F^-0.8` while the time grows as `F^0.5` to `F^0.7`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Quality {
+    /// 64 faces per hemisphere: about half the time of `Default` and twice its error.
+    Preview,
+    /// 256 faces: the best equal-error speed-up over ray tracing on the test suite.
+    #[default]
+    Default,
+    /// 1,024 faces: about two thirds of `Default`'s error, at about three times its time.
+    Final,
+}
+
+impl Quality {
+    /// Faces per hemisphere ([`LayoutParams::new`](crate::LayoutParams::new)).
+    pub const fn faces(self) -> u32 {
+        match self {
+            Quality::Preview => 64,
+            Quality::Default => 256,
+            Quality::Final => 1024,
+        }
+    }
+}
+
+/// The presets' density grid ([`crate::Scene::with_density`]): voxels along the longest side
+/// of the strands' bounds (about 18 MB for 10,000 strands of 32 segments).
+pub const PRESET_DENSITY_RESOLUTION: u32 = 128;
+/// The presets' [`Options::near_segments`]: 64 leaves the built-in ball's error as it is (mean
+/// AO difference from every segment projected 0.0022 either way) and keeps the cost per point
+/// nearly flat as hair grows denser.
+pub const PRESET_NEAR_SEGMENTS: u32 = 64;
+/// The presets' [`Options::density_beyond`], per unit of the hair's radius (half the diagonal
+/// of its bounding box): the density far field from `0.1 / 1.8` of it on, 0.1 on a ball of
+/// hair 1.8 across.
+pub const PRESET_DENSITY_BEYOND: f32 = 0.1 / 1.8;
+
 /// Options of a visibility query. `Default` gives the calibrated, exact, full computation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
@@ -103,6 +140,24 @@ impl Default for Options {
 }
 
 impl Options {
+    /// The presets' options, for every [`Quality`], for hair of radius `hair_radius` (half
+    /// the diagonal of its bounding box, [`crate::Scene::hair_radius`]): the density far field
+    /// from [`PRESET_DENSITY_BEYOND`]` * hair_radius` on, at most [`PRESET_NEAR_SEGMENTS`]
+    /// segments projected one by one, the rest as [`Default`]. The scene needs a density grid
+    /// ([`PRESET_DENSITY_RESOLUTION`]). Without hair (a radius that is not finite and above 0)
+    /// every segment is projected: there is none to aggregate.
+    pub fn preset(hair_radius: f32) -> Options {
+        let beyond = PRESET_DENSITY_BEYOND * hair_radius;
+        if !(beyond > 0.0 && beyond.is_finite()) {
+            return Options::default();
+        }
+        Options {
+            density_beyond: Some(beyond),
+            near_segments: Some(PRESET_NEAR_SEGMENTS),
+            ..Options::default()
+        }
+    }
+
     /// Check the numeric options.
     pub fn validate(&self) -> Result<(), Error> {
         if !(self.strand_fraction > 0.0 && self.strand_fraction <= 1.0) {

@@ -1209,6 +1209,66 @@ static void test_scene_density(void) {
     igloo_scene_free(s);
 }
 
+static void test_options_preset(void) {
+    const IglooVec3 origin = vec3(0, 0, 0), up = vec3(0, 0, 1);
+    IglooVisibilityOptions o, sentinel;
+    IglooScene *s = NULL, *empty = NULL;
+    IglooStrands st = tuft_strands();
+    uint32_t faces = 7;
+    const uint32_t want_faces[3] = {64, 256, 1024};
+    uint32_t q;
+
+    memset(&sentinel, 0xAB, sizeof sentinel);
+    EXPECT(igloo_scene_new(&st, NULL, 0, &s), IGLOO_OK);
+    o = sentinel;
+    EXPECT(igloo_visibility_options_preset(NULL, IGLOO_QUALITY_DEFAULT, &o, &faces),
+           IGLOO_ERROR_NULL_POINTER);
+    EXPECT(igloo_visibility_options_preset(s, IGLOO_QUALITY_DEFAULT, NULL, &faces),
+           IGLOO_ERROR_NULL_POINTER);
+    /* The presets use the density far field: without a grid, an error naming the call to make. */
+    EXPECT(igloo_visibility_options_preset(s, IGLOO_QUALITY_DEFAULT, &o, &faces),
+           IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(strstr(igloo_last_error_message(), "igloo_scene_add_density") != NULL);
+    CHECK(memcmp(&o, &sentinel, sizeof o) == 0 && faces == 7);
+    EXPECT(igloo_scene_add_density(s, IGLOO_PRESET_DENSITY_RESOLUTION), IGLOO_OK);
+    EXPECT(igloo_visibility_options_preset(s, 3, &o, &faces), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_visibility_options_preset(s, UINT32_MAX, &o, &faces),
+           IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(memcmp(&o, &sentinel, sizeof o) == 0 && faces == 7);
+    for (q = IGLOO_QUALITY_PREVIEW; q <= IGLOO_QUALITY_FINAL; q++) {
+        IglooLayout *l = NULL;
+        IglooVisibilityOptions d;
+        EXPECT(igloo_visibility_options_preset(s, q, &o, &faces), IGLOO_OK);
+        CHECK(faces == want_faces[q]);
+        /* The far field on, the rest the defaults. */
+        igloo_visibility_options_default(&d);
+        CHECK(o.size == sizeof(IglooVisibilityOptions));
+        CHECK(o.density_beyond > 0.0f && isfinite(o.density_beyond));
+        CHECK(o.near_segments == 64);
+        d.density_beyond = o.density_beyond;
+        d.near_segments = o.near_segments;
+        CHECK(memcmp(&o, &d, sizeof o) == 0);
+        /* And they run. */
+        EXPECT(igloo_layout_new(faces, 0, &l), IGLOO_OK);
+        EXPECT(igloo_scene_visibility(s, l, origin, up, IGLOO_NO_STRAND, &o, out_vis, NULL,
+                                      faces),
+               IGLOO_OK);
+        igloo_layout_free(l);
+    }
+    /* `out_faces` may be NULL. */
+    EXPECT(igloo_visibility_options_preset(s, IGLOO_QUALITY_FINAL, &o, NULL), IGLOO_OK);
+    /* Without strands there is nothing to aggregate: the exact defaults, no grid needed. */
+    EXPECT(igloo_scene_new(NULL, NULL, 0, &empty), IGLOO_OK);
+    EXPECT(igloo_visibility_options_preset(empty, IGLOO_QUALITY_DEFAULT, &o, &faces), IGLOO_OK);
+    {
+        IglooVisibilityOptions d;
+        igloo_visibility_options_default(&d);
+        CHECK(memcmp(&o, &d, sizeof o) == 0 && faces == 256);
+    }
+    igloo_scene_free(empty);
+    igloo_scene_free(s);
+}
+
 /* ---- lighting, materials and igloo_shade ------------------------------------------------ */
 
 static IglooVec3 out_rgb; /* igloo_shade's output, filled with the sentinel before a call */
@@ -2424,6 +2484,7 @@ int main(void) {
     test_scene_equals_brute_force();
     test_scene();
     test_scene_density();
+    test_options_preset();
     test_threads();
     fill_visibility();
     test_material_default();

@@ -59,6 +59,7 @@ int igloo_header_check(void) {
     (void)igloo_scene_triangle_count;
     (void)igloo_scene_free;
     (void)igloo_scene_add_density;
+    (void)igloo_visibility_options_preset;
     (void)igloo_lighting_new;
     (void)igloo_lighting_free;
     (void)igloo_lighting_light_count;

@@ -622,8 +622,8 @@ fn spread(
     let total = offsets.last().map_or(0, |o| o.1 as usize) + levels.last().map_or(0, size);
     let mut own = vec![0.0f32; total];
     let mut squares = Vec::new();
-    // Each child's index in its level's records and its parent's, level by level: `for_children`
-    // calls `f(child, parent)` for every voxel of level `i - 1` (flat, each in its own level).
+    // `for_children(i, f)` calls `f(child, parent)` for every voxel of level `i - 1` and the
+    // voxel of level `i` that holds it, each index flat within its own level.
     let for_children = |i: usize, f: &mut dyn FnMut(usize, usize)| {
         let (from, to) = (levels[i - 1], levels[i]);
         for z in 0..from.dims.z {
@@ -1016,15 +1016,15 @@ mod tests {
         }));
         let grid = DensityGrid::new(&segs, 32);
         let even = without_spread(&grid);
-        // From below the cube, up through it: the cone is one to two bands wide in the cube.
-        let x = Vec3::new(0.5, -1.0, 0.5);
-        let got = depth(&grid, x, Vec3::Y, 0.0, f32::INFINITY, 0.3);
-        let want = depth(&even, x, Vec3::Y, 0.0, f32::INFINITY, 0.3);
+        // From below the cube, up through it: the cone is three to five bands wide in the cube.
+        let x = Vec3::new(0.5, -2.0, 0.5);
+        let got = depth(&grid, x, Vec3::Y, 0.0, f32::INFINITY, 0.4);
+        let want = depth(&even, x, Vec3::Y, 0.0, f32::INFINITY, 0.4);
         // Through a band the depth is 64² w α = 2 (the sheets of this test keep a ray in its
         // band or gap all the way, where locks of real hair are tubes that a ray leaves), so
         // the cone's true transmittance is about (1 + e⁻²) / 2: the spread recovers part of
         // that, 6% of the depth here.
         assert!(want > 0.8, "the test needs a dense medium: depth {want}");
-        assert!(got < 0.96 * want, "{got} vs even {want}");
+        assert!(got < 0.95 * want, "{got} vs even {want}");
     }
 }

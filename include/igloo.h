@@ -146,8 +146,8 @@
 #define IGLOO_FINE_CONES 32
 
 /**
- * `igloo_visibility_options_preset`'s quality: 64 faces per hemisphere, about half the
- * default's time and twice its error.
+ * `igloo_visibility_options_preset`'s quality: 64 faces per hemisphere, a third to two thirds
+ * of the default's time per point at up to 2.4 times its error.
  */
 #define IGLOO_QUALITY_PREVIEW 0
 
@@ -158,8 +158,8 @@
 #define IGLOO_QUALITY_DEFAULT 1
 
 /**
- * `igloo_visibility_options_preset`'s quality: 1,024 faces, about two thirds of the default's
- * error at three times its time.
+ * `igloo_visibility_options_preset`'s quality: 1,024 faces, 0.45 to 0.95 of the default's
+ * error at two to four and a half times its time.
  */
 #define IGLOO_QUALITY_FINAL 2
 

@@ -30,14 +30,14 @@ pub const IGLOO_COUNT_HIDDEN_STRANDS: u32 = 16;
 /// Without it the cones follow the layout's faces.
 pub const IGLOO_FINE_CONES: u32 = 32;
 
-/// `igloo_visibility_options_preset`'s quality: 64 faces per hemisphere, about half the
-/// default's time and twice its error.
+/// `igloo_visibility_options_preset`'s quality: 64 faces per hemisphere, a third to two thirds
+/// of the default's time per point at up to 2.4 times its error.
 pub const IGLOO_QUALITY_PREVIEW: u32 = 0;
 /// `igloo_visibility_options_preset`'s quality: 256 faces, the best equal-error speed-up over
 /// ray tracing on igloo's test suite.
 pub const IGLOO_QUALITY_DEFAULT: u32 = 1;
-/// `igloo_visibility_options_preset`'s quality: 1,024 faces, about two thirds of the default's
-/// error at three times its time.
+/// `igloo_visibility_options_preset`'s quality: 1,024 faces, 0.45 to 0.95 of the default's
+/// error at two to four and a half times its time.
 pub const IGLOO_QUALITY_FINAL: u32 = 2;
 /// The density grid the presets expect: pass it to `igloo_scene_add_density`.
 pub const IGLOO_PRESET_DENSITY_RESOLUTION: u32 = 128;

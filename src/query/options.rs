@@ -28,16 +28,17 @@ pub enum CoverageRule {
 }
 
 /// A named operating point: how finely the igloo is cut, with the far field of
-/// [`Options::preset`]. Measured against Embree on the test suite (docs/accuracy.md): the
-/// error falls roughly as `F^-0.8` while the time grows as `F^0.5` to `F^0.7`.
+/// [`Options::preset`]. Measured against Embree on the test suite (docs/accuracy.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum Quality {
-    /// 64 faces per hemisphere: about half the time of `Default` and twice its error.
+    /// 64 faces per hemisphere: a third to two thirds of `Default`'s time per point, at up to
+    /// 2.4 times its error (about twice, on most scenes of the suite).
     Preview,
     /// 256 faces: the best equal-error speed-up over ray tracing on the test suite.
     #[default]
     Default,
-    /// 1,024 faces: about two thirds of `Default`'s error, at about three times its time.
+    /// 1,024 faces: 0.45 to 0.95 of `Default`'s error (about two thirds), at two to four
+    /// and a half times its time.
     Final,
 }
 
@@ -60,8 +61,8 @@ pub const PRESET_DENSITY_RESOLUTION: u32 = 128;
 /// nearly flat as hair grows denser.
 pub const PRESET_NEAR_SEGMENTS: u32 = 64;
 /// The presets' [`Options::density_beyond`], per unit of the hair's radius (half the diagonal
-/// of its bounding box): the density far field from `0.1 / 1.8` of it on, 0.1 on a ball of
-/// hair 1.8 across.
+/// of its bounding box): the density far field from `0.1 / 1.8` of it on, 0.1 for hair of
+/// radius 1.8 (the built-in ball, as the render host counts it).
 pub const PRESET_DENSITY_BEYOND: f32 = 0.1 / 1.8;
 
 /// Options of a visibility query. `Default` gives the calibrated, exact, full computation.

@@ -1,12 +1,13 @@
 //! igloo's density far field against Embree under real, clumped hair: Cem Yuksel's
 //! `straight.hair` (10,000 strands hanging in locks) over a ground, the ground's ambient
-//! occlusion at the render host's default setting.
+//! occlusion at the default preset (`Quality::Default`, `Options::preset`), the render
+//! host's default setting.
 //!
 //! A ground point sees this hair from afar, through the far field alone: every face is a cone
 //! through the density grid, many locks wide. Light passes between the locks, so a cone's
 //! mean transmittance is well above `exp(-mean depth)`, and a far field that takes the cone's
 //! mean density as even across it is too dark: on these points, bias -0.0128 and mean error
-//! 0.0129. The grid's spread of density inside each voxel brings that to +0.0001 and 0.0092.
+//! 0.0129. The grid's spread of density around each voxel brings that to +0.0001 and 0.0092.
 //! The bounds (bias within 0.002, mean error 0.012) fail the even far field on both.
 //!
 //! The reference traces 4,096 rays per point (its own noise: about 0.006 per point, 0.0005 on
@@ -16,7 +17,10 @@
 
 use glam::Vec3;
 use igloo::io::{hair, LoadLimits};
-use igloo::{ambient_occlusion, Layout, LayoutParams, Options, Scene, ShadingPoint, Triangle};
+use igloo::{
+    ambient_occlusion, Layout, LayoutParams, Options, Quality, Scene, ShadingPoint, Triangle,
+    PRESET_DENSITY_RESOLUTION,
+};
 use igloo_embree::{EmbreeScene, StrandInput};
 use rayon::prelude::*;
 use std::path::Path;
@@ -25,12 +29,6 @@ use std::path::Path;
 const POINTS: usize = 192;
 /// Reference rays per point.
 const REFERENCE_RAYS: u32 = 4096;
-/// The render host's defaults: faces, density grid, where the far field starts (in units of
-/// the hair's radius / 1.8) and the near segments.
-const FACES: u32 = 256;
-const DENSITY_RESOLUTION: u32 = 128;
-const DENSITY_BEYOND: f32 = 0.1;
-const NEAR_SEGMENTS: u32 = 64;
 /// The bounds on the ground's AO error (see the module's doc).
 const MAX_BIAS: f32 = 0.002;
 const MAX_MEAN_ABS: f32 = 0.012;
@@ -79,7 +77,7 @@ fn ground_under_clumped_hair_matches_embree() {
             .collect(),
     )
     .unwrap()
-    .with_density(DENSITY_RESOLUTION);
+    .with_density(PRESET_DENSITY_RESOLUTION);
 
     // A Fibonacci spiral over the hair's footprint and a little beyond, 1e-4 above the ground:
     // points in the locks' shadow and points that see them low over the horizon.
@@ -102,12 +100,9 @@ fn ground_under_clumped_hair_matches_embree() {
         .map(|(i, p)| embree.surface_ao(p.position, p.axis, REFERENCE_RAYS, 0x5000_0000 + i as u32))
         .collect();
 
-    let layout = Layout::new(LayoutParams::new(FACES)).unwrap();
-    let opts = Options {
-        density_beyond: Some(DENSITY_BEYOND * radius / 1.8),
-        near_segments: Some(NEAR_SEGMENTS),
-        ..Default::default()
-    };
+    let layout = Layout::new(LayoutParams::new(Quality::Default.faces())).unwrap();
+    assert_eq!(scene.hair_radius(), radius);
+    let opts = Options::preset(radius);
     let got: Vec<f32> = points
         .par_iter()
         .map_init(

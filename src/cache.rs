@@ -16,8 +16,8 @@
 //!   thinner than a pixel, so a lattice shares records between strands where records along
 //!   each would not be (fur, sparse hair at a few pixels a strand); at the surface of dense
 //!   hair it is wrong (see the option). A record keeps, per bin of azimuthally adjacent faces
-//!   of one ring (at most [`CacheOptions::azimuth_bins`] a ring), the mean of `V · L` over the
-//!   bin; what depends on the eye and on the sample's own tangent (the fiber or Kajiya-Kay
+//!   of one ring (at most [`CacheOptions::azimuth_bins`] a ring), the bin's mean visibility and
+//!   the light arriving through it where nothing blocks it; what depends on the eye and on the sample's own tangent (the fiber or Kajiya-Kay
 //!   lobe) is evaluated per sample over the bins, as directions, instead of over the faces.
 //! - **On a triangle** records lie on a barycentric lattice of the given spacing; a sample
 //!   interpolates the three records of its lattice cell, or, where they differ by more than
@@ -50,6 +50,10 @@ use half::f16;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, RwLock};
+
+/// A strand record's bins as faces in world space, each bin's mean visibility and the light
+/// arriving through it where nothing blocks it ([`Cache::strand_faces`]).
+pub type StrandFaces<'s> = (&'s [WorldFace], &'s [f32], &'s [Vec3]);
 
 /// How a [`Cache`] places and keeps its records.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -167,11 +171,14 @@ enum Record {
         /// The brightest bin's value, which `halves` are relative to (so that any light stays
         /// within half precision's range).
         scale: f32,
-        /// The light it receives in all, `Σ (r + g + b) ω` over the bins, to compare records.
+        /// The light it receives in all, `Σ V (r + g + b) ω` over the faces, to compare
+        /// records.
         total: f32,
-        /// The mean `V · L` per bin over `scale`, hemisphere 0's bins then hemisphere 1's, in
+        /// Per bin, hemisphere 0's bins then hemisphere 1's, the light arriving where nothing
+        /// blocks it (the mean of `L` weighted by `V`) over `scale`, RGB or one value a bin
+        /// where every bin is grey (white light); then per bin its mean visibility `V`. In
         /// half precision (11 significant bits: a relative rounding of 2^-11, below the
-        /// igloo's own error): RGB, or one value a bin where every bin is grey (white light).
+        /// igloo's own error).
         halves: Arc<[f16]>,
     },
     /// Vector irradiance per colour channel.
@@ -209,6 +216,9 @@ pub struct CacheScratch {
     faces: Vec<WorldFace>,
     bins: Vec<WorldFace>,
     radiance: Vec<Vec3>,
+    bin_visibility: Vec<f32>,
+    /// `radiance` times `bin_visibility`, for [`Cache::strand_light`].
+    folded: Vec<Vec3>,
     stack: Vec<u32>,
 }
 
@@ -290,7 +300,6 @@ pub struct Cache {
     /// A strand record's bins in the local frame, and the bin of each face of a hemisphere.
     bins: Vec<Bin>,
     face_bin: Vec<u32>,
-    ones: Vec<f32>,
     shards: Vec<RwLock<HashMap<Key, Record>>>,
     records: AtomicUsize,
     bytes: AtomicUsize,
@@ -334,7 +343,6 @@ impl Cache {
             lighting,
             opts,
             config,
-            ones: vec![1.0; 2 * bins.len()],
             bins,
             face_bin,
             shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
@@ -368,25 +376,45 @@ impl Cache {
         scratch: &mut CacheScratch,
     ) -> Result<Vec3, Error> {
         let axis = self.strand_bins(sample, scratch)?;
-        Ok(material.shade(axis, wo, &scratch.bins, &self.ones, &scratch.radiance))
+        let s = &*scratch;
+        Ok(material.shade(axis, wo, &s.bins, &s.bin_visibility, &s.radiance))
+    }
+
+    /// The record a strand sample reads as [`Cache::shade_strand`] shades it: its bins as
+    /// faces in world space about the sample's tangent, each bin's mean visibility, and the
+    /// light arriving through it where nothing blocks it. [`Material::shade`] over them is
+    /// `shade_strand`'s answer.
+    pub fn strand_faces<'s>(
+        &self,
+        sample: &StrandSample,
+        scratch: &'s mut CacheScratch,
+    ) -> Result<StrandFaces<'s>, Error> {
+        self.strand_bins(sample, scratch)?;
+        Ok((&scratch.bins, &scratch.bin_visibility, &scratch.radiance))
     }
 
     /// The light at a strand sample, for hosts that shade strands themselves: the bins of the
     /// record it reads (as [`Cache::shade_strand`] would), as faces in world space about the
-    /// sample's tangent, and the mean `V · L` through each (the visibility is folded in).
-    /// [`Material::shade`] over them, with a visibility of 1 each, is `shade_strand`'s answer.
+    /// sample's tangent, and the mean `V · L` through each (the visibility folded in).
+    /// [`Material::shade`] over them, with a visibility of 1 each, is `shade_strand`'s answer
+    /// for a material that scatters once (not a fiber's multiple scattering, which needs the
+    /// visibility apart: [`Cache::strand_faces`]).
     pub fn strand_light<'s>(
         &self,
         sample: &StrandSample,
         scratch: &'s mut CacheScratch,
     ) -> Result<(&'s [WorldFace], &'s [Vec3]), Error> {
         self.strand_bins(sample, scratch)?;
-        Ok((&scratch.bins, &scratch.radiance))
+        let s = &mut *scratch;
+        s.folded.clear();
+        let lit = s.radiance.iter().zip(&s.bin_visibility);
+        s.folded.extend(lit.map(|(&l, &v)| l * v));
+        Ok((&scratch.bins, &scratch.folded))
     }
 
     /// How many bins [`Cache::strand_light`] gives (the same for every sample).
     pub fn strand_light_len(&self) -> usize {
-        self.ones.len()
+        2 * self.bins.len()
     }
 
     /// Fill `scratch.bins` and `scratch.radiance` from the record a strand sample reads, about
@@ -483,16 +511,22 @@ impl Cache {
                 }
             }));
         }
+        let n = scratch.bins.len();
+        let (light, vis) = halves.split_at(halves.len() - n);
         scratch.radiance.clear();
-        if halves.len() == scratch.bins.len() {
-            let grey = halves.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
+        if light.len() == n {
+            let grey = light.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
             scratch.radiance.extend(grey);
         } else {
-            let rgb = halves
+            let rgb = light
                 .chunks_exact(3)
                 .map(|c| Vec3::new(c[0].to_f32(), c[1].to_f32(), c[2].to_f32()) * *scale);
             scratch.radiance.extend(rgb);
         }
+        scratch.bin_visibility.clear();
+        scratch
+            .bin_visibility
+            .extend(vis.iter().map(|v| v.to_f32()));
         Ok(axis)
     }
 
@@ -689,29 +723,35 @@ impl Cache {
         } else {
             let per = self.bins.len();
             let f = self.layout.face_count();
-            let mut bins = vec![Vec3::ZERO; 2 * per];
+            // Per bin `Σ V L ω` and `Σ V ω`.
+            let mut bins = vec![(Vec3::ZERO, 0.0f32); 2 * per];
             for (i, ((face, &v), &l)) in lit.enumerate() {
-                bins[(i / f) * per + self.face_bin[i % f] as usize] += l * (v * face.solid_angle);
+                let b = &mut bins[(i / f) * per + self.face_bin[i % f] as usize];
+                b.0 += l * (v * face.solid_angle);
+                b.1 += v * face.solid_angle;
             }
-            for (i, b) in bins.iter_mut().enumerate() {
-                *b /= self.bins[i % per].solid_angle;
-            }
-            // Relative to the brightest value, so that no light overflows half precision.
-            let brightest = bins.iter().map(|b| b.max_element()).fold(0.0, f32::max);
-            let scale = if brightest > 0.0 { brightest } else { 1.0 };
-            // Under white light every bin is grey: one channel.
-            let grey = bins.iter().all(|b| b.x == b.y && b.y == b.z);
-            let halves: Arc<[f16]> = match grey {
-                true => bins.iter().map(|b| f16::from_f32(b.x / scale)).collect(),
-                false => (bins.iter())
-                    .flat_map(|b| (*b / scale).to_array().map(f16::from_f32))
-                    .collect(),
-            };
-            let total = bins
+            let total = bins.iter().map(|b| b.0.element_sum()).sum();
+            // Per bin the light where it is not blocked, `Σ V L ω / Σ V ω`, and the mean
+            // visibility.
+            let (light, vis): (Vec<Vec3>, Vec<f32>) = bins
                 .iter()
                 .enumerate()
-                .map(|(i, b)| b.element_sum() * self.bins[i % per].solid_angle)
-                .sum();
+                .map(|(i, &(vl, v))| {
+                    let light = if v > 0.0 { vl / v } else { Vec3::ZERO };
+                    (light, (v / self.bins[i % per].solid_angle).min(1.0))
+                })
+                .unzip();
+            // Relative to the brightest value, so that no light overflows half precision.
+            let brightest = light.iter().map(|b| b.max_element()).fold(0.0, f32::max);
+            let scale = if brightest > 0.0 { brightest } else { 1.0 };
+            // Under white light every bin is grey: one channel.
+            let grey = light.iter().all(|b| b.x == b.y && b.y == b.z);
+            let lights = light.iter().flat_map(|b| {
+                let b = *b / scale;
+                let channels = if grey { 1 } else { 3 };
+                b.to_array().into_iter().take(channels)
+            });
+            let halves: Arc<[f16]> = lights.chain(vis).map(f16::from_f32).collect();
             Record::Strand {
                 at: point,
                 scale,

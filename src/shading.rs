@@ -24,7 +24,9 @@
 //!   reflects the colour an independent integration of the same formulas gives, to 1e-4
 //!   (`tests/fiber.rs`). [`Fiber::from_color`] instead aims at the colour of a whole head of
 //!   hair after many bounces between fibers (Chiang et al.'s fit): its absorption is far
-//!   lower, and a single fiber of it is nearly white.
+//!   lower, and a single fiber of it is nearly white. By default it also receives the light
+//!   other fibers scatter to it ([`Fiber::multiple_scattering`]): Zinke et al. 2008's dual
+//!   scattering on the faces, from their visibility alone (see `MultipleScattering`).
 //!
 //! A strand's opacity, the fraction of a pixel or a face its width covers, is no part of the
 //! material: the visibility and the host's compositing weight the strand by it, and
@@ -91,13 +93,113 @@ impl Material {
             Material::Fiber(fiber) => {
                 let table = fiber.prepare(axis, wo);
                 let mut m = PerRing::default();
+                if !fiber.multiple_scattering {
+                    return lit
+                        .map(|((g, &v), &l)| {
+                            let m = m.get(g, || table.longitudinal(table.sin_theta(g.direction)));
+                            l * (v * g.solid_angle) * table.eval_with(g.direction, &m)
+                        })
+                        .sum();
+                }
+                let ms = MultipleScattering::new(fiber, faces, visibility);
+                let mut terms = PerRing::default();
                 lit.map(|((g, &v), &l)| {
-                    let m = m.get(g, || table.longitudinal(table.sin_theta(g.direction)));
-                    l * (v * g.solid_angle) * table.eval_with(g.direction, &m)
+                    let (m, through) = terms.get(g, || {
+                        let sin = table.sin_theta(g.direction);
+                        (table.longitudinal(sin), ms.through(sin))
+                    });
+                    let back = ms.back * (m[3] * table.back_side(g.direction));
+                    l * transmitted(v, through)
+                        * g.solid_angle
+                        * (table.eval_with(g.direction, &m) + back)
                 })
                 .sum()
             }
         }
+    }
+}
+
+/// `|sin θ|` nodes, evenly spaced on `[0, 1]`, of a fiber's albedos in [`MultipleScattering`].
+const ALBEDO_NODES: usize = 5;
+/// The share of the light scattered back by the hair around a fiber that reaches it: Zinke et
+/// al.'s density factor `d_b`.
+const BACK_DENSITY: f32 = 0.7;
+
+/// The light a fiber receives from the hair around it after more than one scattering event,
+/// as the dual-scattering approximation of Zinke, Yuksel, Weber and Keyser (2008) puts it on
+/// the igloo's faces.
+///
+/// - **Forward:** light that reaches the fiber through other fibers keeps, at each one it
+///   meets, the part that fiber scatters forward (`a_f`, mostly the TT lobe) and keeps its
+///   direction. A face of visibility `V` has optical depth `-ln V` through the hair; each
+///   unit of it removes `1 - a_f` of the light instead of all of it, so the face passes
+///   `V^(1 - a_f)` (per colour channel), which is `V` where nothing covers it and 0 where an
+///   opaque surface does.
+/// - **Backward:** light that passes the fiber and is scattered back by the hair behind it, a
+///   lobe of energy `A_b` (Zinke et al.'s series over one and three backward events, from the
+///   fiber's mean albedos), spread evenly in azimuth over the light's side and by the
+///   fiber's residual longitudinal lobe, weighted by how much of the point's sphere is
+///   covered (the hair around it, not assumed).
+struct MultipleScattering {
+    /// `1 - a_f` at the nodes of `|sin θ|`.
+    through: [Vec3; ALBEDO_NODES],
+    /// The backward lobe's weight: `d_b A_b` times the covered share of the sphere.
+    back: Vec3,
+}
+
+impl MultipleScattering {
+    fn new(fiber: &Fiber, faces: &[WorldFace], visibility: &[f32]) -> MultipleScattering {
+        let last = (ALBEDO_NODES - 1) as f32;
+        let albedos: [(Vec3, Vec3); ALBEDO_NODES] =
+            std::array::from_fn(|k| fiber.albedos(k as f32 / last));
+        // Means over the sphere, uniform in sin θ: the trapezoid rule on the nodes.
+        let mean = |pick: fn(&(Vec3, Vec3)) -> Vec3| {
+            let sum: Vec3 = albedos.iter().map(pick).sum();
+            (sum - 0.5 * (pick(&albedos[0]) + pick(&albedos[ALBEDO_NODES - 1]))) / last
+        };
+        let (a_f, a_b) = (mean(|a| a.0), mean(|a| a.1));
+        let d = (Vec3::ONE - a_f * a_f).max(Vec3::splat(1e-3));
+        let a_back = a_b * a_f * a_f / d + a_b * a_b * a_b * a_f * a_f / (d * d * d);
+        let (open, all) = faces
+            .iter()
+            .zip(visibility)
+            .fold((0.0, 0.0), |(o, a), (g, &v)| {
+                (o + v * g.solid_angle, a + g.solid_angle)
+            });
+        let covered = if all > 0.0 {
+            (1.0 - open / all).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        MultipleScattering {
+            through: albedos.map(|a| Vec3::ONE - a.0),
+            back: a_back * (BACK_DENSITY * covered),
+        }
+    }
+
+    /// `1 - a_f` for light arriving at `sin θ` `sin` from the tangent, interpolated.
+    fn through(&self, sin: f32) -> Vec3 {
+        let x = sin.abs().min(1.0) * (ALBEDO_NODES - 1) as f32;
+        let k = (x as usize).min(ALBEDO_NODES - 2);
+        let f = x - k as f32;
+        self.through[k] * (1.0 - f) + self.through[k + 1] * f
+    }
+}
+
+/// What a face of visibility `v` passes when each unit of its optical depth removes `through`
+/// of the light (per channel): `v^through`.
+fn transmitted(v: f32, through: Vec3) -> Vec3 {
+    if v <= 0.0 {
+        Vec3::ZERO
+    } else if v >= 1.0 {
+        Vec3::ONE
+    } else {
+        let depth = v.ln();
+        Vec3::new(
+            (depth * through.x).exp(),
+            (depth * through.y).exp(),
+            (depth * through.z).exp(),
+        )
     }
 }
 
@@ -215,6 +317,10 @@ pub struct Fiber {
     pub alpha: f32,
     /// Index of refraction (1.55 for keratin).
     pub eta: f32,
+    /// Whether [`Material::shade`] adds the light other fibers scatter to it (forward through
+    /// the hair, and back from the hair behind it: see the module). On by default; off, a
+    /// fiber receives only the light that passes the hair unscattered.
+    pub multiple_scattering: bool,
 }
 
 /// Absorption of eumelanin per unit concentration, linear RGB, per unit fiber radius (pbrt-v4's
@@ -278,6 +384,7 @@ impl Fiber {
             beta_n,
             alpha,
             eta,
+            multiple_scattering: true,
         })
     }
 
@@ -416,6 +523,57 @@ impl Fiber {
     }
 }
 
+impl Fiber {
+    /// How light arriving at `sin θ` `sin_i` from the tangent leaves the fiber, averaged over
+    /// its width, per colour channel: the fraction scattered forward (onto the far side of the
+    /// fiber, `|φ| > π/2`) and backward. Their sum is the fiber's albedo (1 without
+    /// absorption). It depends on `|sin θ|` alone: the tilt `α` moves the lobes, not their
+    /// energy.
+    pub fn albedos(&self, sin_i: f32) -> (Vec3, Vec3) {
+        let sin_i = sin_i.clamp(-1.0, 1.0);
+        let cos_i = (1.0 - sin_i * sin_i).max(0.0).sqrt();
+        let s = self.scale();
+        let sin_t = sin_i / self.eta;
+        let cos_t = (1.0 - sin_t * sin_t).max(1e-6).sqrt();
+        let etap = (self.eta * self.eta - sin_i * sin_i).sqrt() / cos_i.max(1e-6);
+        let cdf = |x: f32| 1.0 / (1.0 + (-x / s).exp());
+        let norm = 1.0 / (cdf(PI) - cdf(-PI));
+        // The trimmed logistic's mass on [a, b] ∩ [-π, π].
+        let mass = |a: f32, b: f32| {
+            let (a, b) = (a.max(-PI), b.min(PI));
+            if b > a {
+                (cdf(b) - cdf(a)) * norm
+            } else {
+                0.0
+            }
+        };
+        let (mut forward, mut backward) = (Vec3::ZERO, Vec3::ZERO);
+        for &(gamma, w) in &GAUSS_GAMMA {
+            let (x, cos_gamma) = gamma.sin_cos();
+            for (h, gamma_i) in [(-x, -gamma), (x, gamma)] {
+                let w = 0.5 * w;
+                let sin_gt = (h / etap).clamp(-1.0, 1.0);
+                let cos_gt = (1.0 - sin_gt * sin_gt).sqrt();
+                let tr = (-self.sigma_a * (2.0 * cos_gt / cos_t)).exp();
+                let a = attenuations(cos_i * cos_gamma, self.eta, tr);
+                for (p, a) in a.iter().take(3).enumerate() {
+                    let centre =
+                        wrap_pi(2.0 * p as f32 * sin_gt.asin() - 2.0 * gamma_i + p as f32 * PI);
+                    // Offsets from the centre that land at |φ| > π/2.
+                    let f = mass(0.5 * PI - centre, 1.5 * PI - centre)
+                        + mass(-1.5 * PI - centre, -0.5 * PI - centre);
+                    forward += *a * (w * f);
+                    backward += *a * (w * (1.0 - f));
+                }
+                // The residual is spread evenly in φ.
+                forward += a[3] * (0.5 * w);
+                backward += a[3] * (0.5 * w);
+            }
+        }
+        (forward, backward)
+    }
+}
+
 /// A fiber prepared for one shading point and eye direction: `eval(ω_i)` is `S(ω_o, ω_i)`.
 #[derive(Clone, Debug)]
 pub struct FiberTable {
@@ -450,6 +608,17 @@ impl FiberTable {
             let (so, co) = self.shifted[p];
             self.m[p].eval(cos_i, co, sin_i, so)
         })
+    }
+
+    /// `1 / π` where `wi` lies on the eye's side of the fiber (`|φ| < π/2`), else 0: the
+    /// azimuthal spread of light scattered back toward its source by the hair around.
+    fn back_side(&self, wi: Vec3) -> f32 {
+        let wi_perp = wi - self.t * self.sin_theta(wi);
+        if wi_perp.dot(self.wo_perp) > 0.0 {
+            1.0 / PI
+        } else {
+            0.0
+        }
     }
 
     /// [`FiberTable::eval`] with the longitudinal terms `m` given.
@@ -772,10 +941,13 @@ mod tests {
             })
             .collect();
         // Kajiya-Kay's diffuse term weights a face by its sine integral, not by its centre's
-        // sine, so the comparison takes its specular term alone.
+        // sine, so the comparison takes its specular term alone. The fiber scatters once
+        // here (its multiple scattering is tested below).
+        let mut once = Fiber::from_color(Vec3::new(0.5, 0.3, 0.1)).unwrap();
+        once.multiple_scattering = false;
         for m in [
             Material::KajiyaKay(KajiyaKay::new(Vec3::ZERO, Vec3::splat(0.3), 30.0).unwrap()),
-            Material::Fiber(Fiber::from_color(Vec3::new(0.5, 0.3, 0.1)).unwrap()),
+            Material::Fiber(once),
         ] {
             let got = m.shade(t, wo, &faces, &vis, &light);
             let prepared = m.prepare(t, wo);
@@ -790,6 +962,36 @@ mod tests {
                 "{m:?}: {got} vs {want}"
             );
         }
+    }
+
+    /// The fiber's multiple scattering adds light only where hair covers the point's faces:
+    /// nothing under an open sky or where every face is blocked; where faces are partly
+    /// covered, more light, and more of it in the channels the fiber absorbs least (a brown
+    /// fiber's red).
+    #[test]
+    fn multiple_scattering_adds_light_only_where_hair_covers() {
+        let layout = Layout::new(LayoutParams::new(256)).unwrap();
+        let t = Vec3::new(0.3, -0.5, 0.8).normalize();
+        let wo = Vec3::new(-0.2, 0.9, 0.3).normalize();
+        let p = ShadingPoint::strand(Vec3::ZERO, t, None);
+        let faces = face_directions(&layout, p, &Options::default());
+        let light = vec![Vec3::ONE; faces.len()];
+        let many = Fiber::from_melanin(1.3, 0.0).unwrap();
+        let mut once = many.clone();
+        once.multiple_scattering = false;
+        let shade =
+            |f: &Fiber, vis: &[f32]| Material::Fiber(f.clone()).shade(t, wo, &faces, vis, &light);
+        for v in [0.0, 1.0] {
+            let vis = vec![v; faces.len()];
+            assert_eq!(shade(&many, &vis), shade(&once, &vis), "visibility {v}");
+        }
+        let vis: Vec<f32> = (0..faces.len())
+            .map(|i| ((i * 37) % 11) as f32 / 10.0)
+            .collect();
+        let (m, o) = (shade(&many, &vis), shade(&once, &vis));
+        let gain = m / o;
+        assert!(gain.min_element() > 1.0, "{m} vs {o}");
+        assert!(gain.x > gain.y && gain.y > gain.z, "red gains most: {gain}");
     }
 
     #[test]

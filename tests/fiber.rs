@@ -267,3 +267,69 @@ fn fiber_seen_along_its_tangent_is_finite() {
         }
     }
 }
+
+/// igloo's fiber under the furnace of [`furnace_igloo`], its light split by where it goes: onto
+/// the far side of the fiber from the light (`|φ| > π/2`, forward) and back.
+fn split_igloo(fiber: &Fiber, theta: f64, n_theta: usize, n_phi: usize) -> ([f64; 3], [f64; 3]) {
+    let t = Vec3::Z;
+    // By reciprocity the light's direction plays the eye's part.
+    let wl = Vec3::new(theta.cos() as f32, 0.0, theta.sin() as f32);
+    let table = fiber.prepare(t, wl);
+    let (d_theta, d_phi) = (PI / n_theta as f64, 2.0 * PI / n_phi as f64);
+    let (mut forward, mut backward) = ([0.0; 3], [0.0; 3]);
+    for i in 0..n_theta {
+        let theta_i = -0.5 * PI + d_theta * (i as f64 + 0.5);
+        let (sin_i, cos_i) = theta_i.sin_cos();
+        for j in 0..n_phi {
+            let phi = -PI + d_phi * (j as f64 + 0.5);
+            let w = Vec3::new(
+                (cos_i * phi.cos()) as f32,
+                (cos_i * phi.sin()) as f32,
+                sin_i as f32,
+            );
+            let f = table.eval(w);
+            let side = if phi.abs() > 0.5 * PI {
+                &mut forward
+            } else {
+                &mut backward
+            };
+            for c in 0..3 {
+                side[c] += f64::from(f[c]) * cos_i * d_theta * d_phi;
+            }
+        }
+    }
+    (forward, backward)
+}
+
+/// The fiber's forward and backward albedos, which its multiple scattering is made of, are
+/// what its scattering function sends to each side, for blond, brown and near-black hair and
+/// without absorption, for light across the fiber and along it.
+#[test]
+fn fiber_albedos_split_its_scattering_by_side() {
+    let fibers = [0.3f32, 1.3, 8.0]
+        .map(|e| Fiber::from_melanin(e, 0.0).unwrap())
+        .into_iter()
+        .chain([Fiber::new(Vec3::ZERO, 0.3, 0.3, 2f32.to_radians(), 1.55).unwrap()]);
+    for fiber in fibers {
+        for theta in [0.0f64, 0.5, -1.0, 1.3] {
+            let (want_f, want_b) = split_igloo(&fiber, theta, 360, 720);
+            let (got_f, got_b) = fiber.albedos(theta.sin() as f32);
+            eprintln!(
+                "sigma_a {} theta {theta}: forward {got_f} vs {want_f:.5?}, backward {got_b} vs {want_b:.5?}",
+                fiber.sigma_a
+            );
+            for (got, want) in [(got_f, want_f), (got_b, want_b)] {
+                for c in 0..3 {
+                    let err = (f64::from(got[c]) - want[c]).abs();
+                    assert!(
+                        err < 0.01 * want[c] + 2e-4,
+                        "sigma_a {}, theta {theta}, channel {c}: {} vs {}",
+                        fiber.sigma_a,
+                        got[c],
+                        want[c]
+                    );
+                }
+            }
+        }
+    }
+}

@@ -198,6 +198,14 @@ const GROUPS: &[Group] = &[
                 "with --estimator embree: rays per shading point, 1 to 1048576",
             )
             .default("256"),
+            Flag::new(
+                "--bounces",
+                "N",
+                "with --estimator embree: each ray a path that scatters off strands and \
+                 surfaces up to N times (0: light scattered once, as igloo computes it), \
+                 0 to 64",
+            )
+            .default("0"),
         ],
     },
     Group {
@@ -265,6 +273,7 @@ struct Args {
     kajiya_kay: bool,
     estimator: Estimator,
     rays: u32,
+    bounces: u32,
     faces: u32,
     far_field: Option<f32>,
     density: Option<f32>,
@@ -291,6 +300,7 @@ impl Default for Args {
             kajiya_kay: false,
             estimator: Estimator::Igloo,
             rays: 256,
+            bounces: 0,
             faces: FACES,
             far_field: None,
             density: Some(DENSITY_BEYOND),
@@ -352,6 +362,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
                 )?
             }
             "--rays" => a.rays = args::whole(flag, v, 1, MAX_RAYS)?,
+            "--bounces" => a.bounces = args::whole(flag, v, 0, 64)?,
             "--quality" => {
                 a.faces = args::one_of(
                     flag,
@@ -386,6 +397,14 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
     let density_off = "applies only to the density far field, which --density off turns off";
     if given.contains(&"--rays") && a.estimator != Estimator::Embree {
         return Err(usage("--rays: applies only with --estimator embree"));
+    }
+    if given.contains(&"--bounces") && a.estimator != Estimator::Embree {
+        return Err(usage("--bounces: applies only with --estimator embree"));
+    }
+    if a.bounces > 0 && a.lighting == LightingChoice::Ao {
+        return Err(usage(
+            "--bounces: ambient occlusion has no scattering; light the scene otherwise",
+        ));
     }
     if a.far_field.is_some() && a.density.is_some() {
         return Err(usage(
@@ -507,7 +526,7 @@ impl Renderer {
         };
         #[cfg(feature = "embree")]
         let embree = match args.estimator {
-            Estimator::Embree => Some(reference::Reference::new(&desc, args.rays)?),
+            Estimator::Embree => Some(reference::Reference::new(&desc, args.rays, args.bounces)?),
             Estimator::Igloo => None,
         };
         let mut scene = Scene::new(desc.strands, triangles).map_err(|e| e.to_string())?;
@@ -589,7 +608,23 @@ impl Renderer {
     ) -> Result<Vec3, String> {
         #[cfg(feature = "embree")]
         if let Some(reference) = &self.embree {
-            return Ok(reference.shade(point, wo, material, &self.lighting));
+            let colors = &self.shading;
+            let hair = |s: u32| {
+                let color = colors.seg_colors.get(s as usize);
+                self.hair_material(color.copied().unwrap_or(setup::HAIR_COLOR))
+            };
+            let albedo = |t: u32| {
+                colors
+                    .tri_colors
+                    .get(t as usize)
+                    .copied()
+                    .unwrap_or(Vec3::ONE)
+            };
+            let scatterers = reference::Scatterers {
+                hair: &hair,
+                albedo: &albedo,
+            };
+            return Ok(reference.shade(point, wo, material, &self.lighting, &scatterers));
         }
         let t0 = Instant::now();
         self.scene
@@ -1037,6 +1072,10 @@ fn main() -> ExitCode {
 mod tests {
     use super::*;
 
+    /// Held by the tests that load USD or build an Embree scene: usd-core and Embree each run
+    /// their own TBB, and the two deadlock when both work at once in one process.
+    pub(crate) static THREAD_POOLS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
     fn parse(args: &[&str]) -> Result<Command<Box<Args>>, Error> {
         parse_args(args.iter().map(|s| s.to_string()))
     }
@@ -1257,6 +1296,7 @@ mod tests {
     /// line and 1 for an input; `--help` and `--version` print and exit 0.
     #[test]
     fn errors_are_one_line_with_the_status_of_their_kind() {
+        let _pools = THREAD_POOLS.lock().unwrap_or_else(|e| e.into_inner());
         let dir = std::env::temp_dir().join(format!("igloo-render-cli-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let file = |name: &str, bytes: &[u8]| {
@@ -1403,6 +1443,7 @@ mod tests {
             parse,
             |flag| match flag {
                 "--rays" => vec!["--estimator", "embree"],
+                "--bounces" => vec!["--estimator", "embree", "--lighting", "sky"],
                 "--far-field" => vec!["--density", "off"],
                 "--cache-memory" | "--cache-strands" => vec!["--spp", "2"],
                 _ => vec![],

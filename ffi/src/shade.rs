@@ -23,6 +23,10 @@ pub const IGLOO_MATERIAL_KAJIYA_KAY: u32 = 2;
 /// absorption fitted to the reflectance `color`, longitudinal roughness `beta_m`, azimuthal
 /// roughness `beta_n`, scale tilt `alpha` and index of refraction `eta`; averaged over the
 /// fiber's width. Energy-conserving: without absorption it scatters all the light it receives.
+/// It also receives the light other fibers scatter to it, from the face visibility it is given
+/// (the dual-scattering approximation: light through the hair keeps each fiber's forward
+/// scattering, and the hair behind the point scatters some back), so that its colour after
+/// many bounces is about `color`.
 pub const IGLOO_MATERIAL_FIBER: u32 = 3;
 
 /// What a shaded point is made of. Fill one with `igloo_material_default`, then change the

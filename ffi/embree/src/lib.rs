@@ -30,7 +30,8 @@
 //! the two references trace the same rays and agree ray for ray. Everything is deterministic:
 //! no RNG state, results do not depend on thread count or evaluation order.
 //! [`EmbreeScene::mean_transmittance_weighted`] is the general hook for full shading (the
-//! caller supplies directions and weights).
+//! caller supplies directions and weights); [`EmbreeScene::crossings`] lists what a ray
+//! meets, nearest first, for a path tracer that scatters there.
 //!
 //! # Design
 //!
@@ -95,7 +96,7 @@ mod scene;
 mod sys;
 
 pub use sampling::point_epsilon;
-pub use scene::{EmbreeScene, Ray, StrandInput};
+pub use scene::{Crossing, EmbreeScene, Ray, StrandInput};
 
 /// Embree's error codes (`enum RTCError`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -57,8 +57,13 @@ pub struct EmbreeScene {
     ball_geom: u32,
     /// Strand of each curve primitive.
     tube_strand: Vec<u32>,
+    /// Segment of each curve primitive (its index among all strands' segments, strand by
+    /// strand) and its unit direction.
+    tube_segment: Vec<(u32, Vec3)>,
     /// Strand of each sphere.
     ball_strand: Vec<u32>,
+    /// Segment of each sphere.
+    ball_segment: Vec<u32>,
     /// Opacity of each strand.
     opacity: Vec<f32>,
     segment_count: usize,
@@ -148,6 +153,50 @@ fn validate(strands: &StrandInput, triangles: &[[Vec3; 3]]) -> Result<(), Error>
     Ok(())
 }
 
+/// What a ray crosses ([`EmbreeScene::crossings`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Crossing {
+    /// A strand, where the ray first meets one of its capsules.
+    Strand {
+        /// Distance along the ray, in units of its direction.
+        t: f32,
+        /// The strand's index.
+        strand: u32,
+        /// The segment met, as an index among all strands' segments (strand by strand).
+        segment: u32,
+        /// The segment's unit direction (`+Y` for a zero-length segment).
+        tangent: Vec3,
+        /// The strand's opacity.
+        opacity: f32,
+    },
+    /// A triangle.
+    Triangle {
+        /// Distance along the ray.
+        t: f32,
+        /// The triangle's index in the order given to [`EmbreeScene::new`].
+        index: u32,
+        /// Its unit geometric normal, facing the ray's origin.
+        normal: Vec3,
+    },
+}
+
+impl Crossing {
+    /// Distance along the ray.
+    pub fn t(&self) -> f32 {
+        match *self {
+            Crossing::Strand { t, .. } | Crossing::Triangle { t, .. } => t,
+        }
+    }
+
+    /// Whether nothing passes it: a triangle or a strand of opacity 1.
+    pub fn opaque(&self) -> bool {
+        match *self {
+            Crossing::Strand { opacity, .. } => opacity >= 1.0,
+            Crossing::Triangle { .. } => true,
+        }
+    }
+}
+
 /// Per-ray set of distinct strand ids: 64 inline, the rest on the heap.
 struct StrandSet {
     inline: [u32; 64],
@@ -197,6 +246,7 @@ impl EmbreeScene {
         let mut tube_strand = Vec::new();
         let mut balls: Vec<[f32; 4]> = Vec::new();
         let mut ball_strand = Vec::new();
+        let (mut tube_segment, mut ball_segment) = (Vec::new(), Vec::new());
         let mut first = 0usize;
         for (s, (&count, &opacity)) in strands.counts.iter().zip(strands.opacities).enumerate() {
             let range = first..first + count as usize;
@@ -223,12 +273,15 @@ impl EmbreeScene {
                     continue;
                 }
                 let (p0, p1) = (points[k], points[k + 1]);
+                let segment = (first - points.len() + k - s) as u32;
                 if p0.distance(p1) <= DEGENERATE_LENGTH * r {
                     balls.push([p0.x, p0.y, p0.z, r]);
                     ball_strand.push(s as u32);
+                    ball_segment.push(segment);
                 } else {
                     tubes.push([[p0.x, p0.y, p0.z, r], [p1.x, p1.y, p1.z, r]]);
                     tube_strand.push(s as u32);
+                    tube_segment.push((segment, (p1 - p0).normalize_or(Vec3::Y)));
                 }
             }
         }
@@ -253,6 +306,8 @@ impl EmbreeScene {
             ball_geom,
             tube_strand,
             ball_strand,
+            tube_segment,
+            ball_segment,
             opacity: strands.opacities.to_vec(),
             segment_count: strands.counts.iter().map(|&c| c as usize - 1).sum(),
             triangle_count: triangles.len(),
@@ -458,6 +513,71 @@ impl EmbreeScene {
                 }
             })
             .collect()
+    }
+
+    /// What `origin + t dir` crosses for `t_min < t < t_max`, nearest first, into `out`
+    /// (cleared): each distinct strand once, where the ray first meets it, skipping
+    /// `ignore_strand`, up to and including the first opaque crossing
+    /// ([`Crossing::opaque`]). A path tracer walks them, interacting with each strand with
+    /// the probability of its opacity; the product of `1 - opacity` over them (0 with an
+    /// opaque one) is [`EmbreeScene::transmittance`]. A ray that is not traced (as
+    /// `transmittance` gives NaN for) crosses nothing.
+    pub fn crossings(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        ignore_strand: Option<u32>,
+        out: &mut Vec<Crossing>,
+    ) {
+        out.clear();
+        let _ftz = FlushDenormals::new();
+        let unit_dir = dir.normalize_or_zero();
+        let mut filter = |hit: Hit| -> bool {
+            let (strand, segment, tangent) = if hit.geom_id == self.tube_geom {
+                let (segment, tangent) = self.tube_segment[hit.prim_id as usize];
+                (self.tube_strand[hit.prim_id as usize], segment, tangent)
+            } else if hit.geom_id == self.ball_geom {
+                let i = hit.prim_id as usize;
+                (self.ball_strand[i], self.ball_segment[i], Vec3::Y)
+            } else {
+                let n = Vec3::from(hit.normal).normalize_or(-unit_dir);
+                out.push(Crossing::Triangle {
+                    t: hit.t,
+                    index: hit.prim_id,
+                    normal: if n.dot(unit_dir) > 0.0 { -n } else { n },
+                });
+                return false;
+            };
+            if Some(strand) != ignore_strand {
+                out.push(Crossing::Strand {
+                    t: hit.t,
+                    strand,
+                    segment,
+                    tangent,
+                    opacity: self.opacity[strand as usize],
+                });
+            }
+            false
+        };
+        self.scene.occluded(
+            origin.into(),
+            dir.into(),
+            t_min.max(0.0),
+            t_max,
+            &mut filter,
+        );
+        out.sort_by(|a, b| a.t().total_cmp(&b.t()));
+        // Keep each strand's nearest crossing (entry and exit, and joints, report it again).
+        let mut seen = StrandSet::new();
+        out.retain(|c| match *c {
+            Crossing::Strand { strand, .. } => seen.insert(strand),
+            Crossing::Triangle { .. } => true,
+        });
+        if let Some(end) = out.iter().position(Crossing::opaque) {
+            out.truncate(end + 1);
+        }
     }
 
     /// General estimator hook: `f(i)` gives ray `i`'s direction and weight (e.g. light

@@ -103,8 +103,10 @@ mod ffi {
         pub valid: *mut c_int,
         pub geometry_user_ptr: *mut c_void,
         pub context: *mut RTCIntersectContext,
+        /// `RTCRayN`: SoA of `N` lanes; row 8, `tfar`, holds the candidate's distance.
         pub ray: *mut c_void,
-        /// `RTCHitN`: SoA of `N` lanes; `primID` is `u32` row 5, `geomID` row 6.
+        /// `RTCHitN`: SoA of `N` lanes; rows 0-2 the geometric normal, `primID` is `u32` row
+        /// 5, `geomID` row 6.
         pub hit: *mut c_void,
         pub n: c_uint,
     }
@@ -518,6 +520,10 @@ pub(crate) struct Hit {
     pub(crate) geom_id: u32,
     /// Index of the primitive in that geometry.
     pub(crate) prim_id: u32,
+    /// Distance along the ray, in units of its direction.
+    pub(crate) t: f32,
+    /// The unnormalised geometric normal at the hit.
+    pub(crate) normal: [f32; 3],
 }
 
 /// A committed scene: immutable, queried concurrently from any thread.
@@ -555,6 +561,7 @@ unsafe extern "C" fn filter_trampoline<F: FnMut(Hit) -> bool>(
         let ctx = &mut *(args.context as *mut FilterContext<F>);
         let n = args.n as usize;
         let hit = args.hit as *const u32;
+        let ray = args.ray as *const f32;
         for lane in 0..n {
             let valid = args.valid.add(lane);
             if *valid == 0 {
@@ -567,6 +574,8 @@ unsafe extern "C" fn filter_trampoline<F: FnMut(Hit) -> bool>(
             let h = Hit {
                 prim_id: *hit.add(5 * n + lane),
                 geom_id: *hit.add(6 * n + lane),
+                t: *ray.add(8 * n + lane),
+                normal: [0, 1, 2].map(|row| f32::from_bits(*hit.add(row * n + lane))),
             };
             let filter = &mut *ctx.filter;
             match panic::catch_unwind(AssertUnwindSafe(|| filter(h))) {

@@ -211,10 +211,8 @@
  * absorption fitted to the reflectance `color`, longitudinal roughness `beta_m`, azimuthal
  * roughness `beta_n`, scale tilt `alpha` and index of refraction `eta`; averaged over the
  * fiber's width. Energy-conserving: without absorption it scatters all the light it receives.
- * It also receives the light other fibers scatter to it, from the face visibility it is given
- * (the dual-scattering approximation: light through the hair keeps each fiber's forward
- * scattering, and the hair behind the point scatters some back), so that its colour after
- * many bounces is about `color`.
+ * It scatters the light it is given once: the light other fibers pass on to it (which the
+ * Rust API's fiber adds by default) is not included here.
  */
 #define IGLOO_MATERIAL_FIBER 3
 

@@ -23,10 +23,8 @@ pub const IGLOO_MATERIAL_KAJIYA_KAY: u32 = 2;
 /// absorption fitted to the reflectance `color`, longitudinal roughness `beta_m`, azimuthal
 /// roughness `beta_n`, scale tilt `alpha` and index of refraction `eta`; averaged over the
 /// fiber's width. Energy-conserving: without absorption it scatters all the light it receives.
-/// It also receives the light other fibers scatter to it, from the face visibility it is given
-/// (the dual-scattering approximation: light through the hair keeps each fiber's forward
-/// scattering, and the hair behind the point scatters some back), so that its colour after
-/// many bounces is about `color`.
+/// It scatters the light it is given once: the light other fibers pass on to it (which the
+/// Rust API's fiber adds by default) is not included here.
 pub const IGLOO_MATERIAL_FIBER: u32 = 3;
 
 /// What a shaded point is made of. Fill one with `igloo_material_default`, then change the
@@ -233,9 +231,11 @@ fn to_core(m: &IglooMaterial) -> Result<Material, Failure> {
         IGLOO_MATERIAL_KAJIYA_KAY => {
             Material::KajiyaKay(KajiyaKay::new(color, specular, m.exponent)?)
         }
-        _ => Material::Fiber(Fiber::with_color(
-            color, m.beta_m, m.beta_n, m.alpha, m.eta,
-        )?),
+        _ => {
+            let mut fiber = Fiber::with_color(color, m.beta_m, m.beta_n, m.alpha, m.eta)?;
+            fiber.multiple_scattering = false;
+            Material::Fiber(fiber)
+        }
     })
 }
 

@@ -211,8 +211,10 @@
  * absorption fitted to the reflectance `color`, longitudinal roughness `beta_m`, azimuthal
  * roughness `beta_n`, scale tilt `alpha` and index of refraction `eta`; averaged over the
  * fiber's width. Energy-conserving: without absorption it scatters all the light it receives.
- * It scatters the light it is given once: the light other fibers pass on to it (which the
- * Rust API's fiber adds by default) is not included here.
+ * With `multiple_scattering` (the default) it also receives the light other fibers scatter
+ * to it, from the face visibility it is given: the dual-scattering approximation, where light
+ * through the hair keeps each fiber's forward scattering and the hair behind the point
+ * scatters some back, so that its colour after many bounces is about `color`.
  */
 #define IGLOO_MATERIAL_FIBER 3
 
@@ -512,6 +514,12 @@ typedef struct IglooMaterial {
    * Fiber index of refraction, in (1, 4). Default 1.55 (keratin).
    */
   float eta;
+  /**
+   * Fiber: 1 to add the light other fibers scatter to it, 0 for the fiber's own scattering
+   * alone (see `IGLOO_MATERIAL_FIBER`). Default 1. Added after `eta`: a struct without it
+   * (an older header's) gets 1.
+   */
+  uint32_t multiple_scattering;
 } IglooMaterial;
 
 /**

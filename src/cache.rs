@@ -51,10 +51,6 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, RwLock};
 
-/// A strand record's bins as faces in world space, each bin's mean visibility and the light
-/// arriving through it where nothing blocks it ([`Cache::strand_faces`]).
-pub type StrandFaces<'s> = (&'s [WorldFace], &'s [f32], &'s [Vec3]);
-
 /// How a [`Cache`] places and keeps its records.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CacheOptions {
@@ -176,7 +172,9 @@ enum Record {
         total: f32,
         /// Per bin, hemisphere 0's bins then hemisphere 1's, the light arriving where nothing
         /// blocks it (the mean of `L` weighted by `V`) over `scale`, RGB or one value a bin
-        /// where every bin is grey (white light); then per bin its mean visibility `V`. In
+        /// where every bin is grey (white light); then per bin its mean visibility `V`; then
+        /// per bin its mean `√V` (the spread of `V` in the bin, for the fiber's light between
+        /// fibers). In
         /// half precision (11 significant bits: a relative rounding of 2^-11, below the
         /// igloo's own error).
         halves: Arc<[f16]>,
@@ -217,6 +215,8 @@ pub struct CacheScratch {
     bins: Vec<WorldFace>,
     radiance: Vec<Vec3>,
     bin_visibility: Vec<f32>,
+    /// Each bin's mean `√V`.
+    bin_root: Vec<f32>,
     /// `radiance` times `bin_visibility`, for [`Cache::strand_light`].
     folded: Vec<Vec3>,
     stack: Vec<u32>,
@@ -377,28 +377,16 @@ impl Cache {
     ) -> Result<Vec3, Error> {
         let axis = self.strand_bins(sample, scratch)?;
         let s = &*scratch;
-        Ok(material.shade(axis, wo, &s.bins, &s.bin_visibility, &s.radiance))
-    }
-
-    /// The record a strand sample reads as [`Cache::shade_strand`] shades it: its bins as
-    /// faces in world space about the sample's tangent, each bin's mean visibility, and the
-    /// light arriving through it where nothing blocks it. [`Material::shade`] over them is
-    /// `shade_strand`'s answer.
-    pub fn strand_faces<'s>(
-        &self,
-        sample: &StrandSample,
-        scratch: &'s mut CacheScratch,
-    ) -> Result<StrandFaces<'s>, Error> {
-        self.strand_bins(sample, scratch)?;
-        Ok((&scratch.bins, &scratch.bin_visibility, &scratch.radiance))
+        let (vis, root) = (&s.bin_visibility, Some(&s.bin_root[..]));
+        Ok(material.shade_spread(axis, wo, &s.bins, vis, root, &s.radiance))
     }
 
     /// The light at a strand sample, for hosts that shade strands themselves: the bins of the
     /// record it reads (as [`Cache::shade_strand`] would), as faces in world space about the
     /// sample's tangent, and the mean `V · L` through each (the visibility folded in).
     /// [`Material::shade`] over them, with a visibility of 1 each, is `shade_strand`'s answer
-    /// for a material that scatters once (not a fiber's multiple scattering, which needs the
-    /// visibility apart: [`Cache::strand_faces`]).
+    /// for a material that scatters once (not for a fiber's light between fibers, which
+    /// needs the bins' visibility apart).
     pub fn strand_light<'s>(
         &self,
         sample: &StrandSample,
@@ -512,7 +500,8 @@ impl Cache {
             }));
         }
         let n = scratch.bins.len();
-        let (light, vis) = halves.split_at(halves.len() - n);
+        let (light, vis) = halves.split_at(halves.len() - 2 * n);
+        let (vis, root) = vis.split_at(n);
         scratch.radiance.clear();
         if light.len() == n {
             let grey = light.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
@@ -527,6 +516,8 @@ impl Cache {
         scratch
             .bin_visibility
             .extend(vis.iter().map(|v| v.to_f32()));
+        scratch.bin_root.clear();
+        scratch.bin_root.extend(root.iter().map(|v| v.to_f32()));
         Ok(axis)
     }
 
@@ -723,24 +714,26 @@ impl Cache {
         } else {
             let per = self.bins.len();
             let f = self.layout.face_count();
-            // Per bin `Σ V L ω` and `Σ V ω`.
-            let mut bins = vec![(Vec3::ZERO, 0.0f32); 2 * per];
+            // Per bin `Σ V L ω`, `Σ V ω` and `Σ √V ω`.
+            let mut bins = vec![(Vec3::ZERO, 0.0f32, 0.0f32); 2 * per];
             for (i, ((face, &v), &l)) in lit.enumerate() {
                 let b = &mut bins[(i / f) * per + self.face_bin[i % f] as usize];
                 b.0 += l * (v * face.solid_angle);
                 b.1 += v * face.solid_angle;
+                b.2 += v.max(0.0).sqrt() * face.solid_angle;
             }
             let total = bins.iter().map(|b| b.0.element_sum()).sum();
-            // Per bin the light where it is not blocked, `Σ V L ω / Σ V ω`, and the mean
-            // visibility.
-            let (light, vis): (Vec<Vec3>, Vec<f32>) = bins
-                .iter()
-                .enumerate()
-                .map(|(i, &(vl, v))| {
-                    let light = if v > 0.0 { vl / v } else { Vec3::ZERO };
-                    (light, (v / self.bins[i % per].solid_angle).min(1.0))
-                })
-                .unzip();
+            // Per bin the light where it is not blocked, `Σ V L ω / Σ V ω`, and the means of
+            // `V` and of `√V`.
+            let mut light = Vec::with_capacity(bins.len());
+            let mut vis = Vec::with_capacity(2 * bins.len());
+            for (i, &(vl, v, _)) in bins.iter().enumerate() {
+                light.push(if v > 0.0 { vl / v } else { Vec3::ZERO });
+                vis.push((v / self.bins[i % per].solid_angle).min(1.0));
+            }
+            for (i, &(_, _, root)) in bins.iter().enumerate() {
+                vis.push((root / self.bins[i % per].solid_angle).min(1.0));
+            }
             // Relative to the brightest value, so that no light overflows half precision.
             let brightest = light.iter().map(|b| b.max_element()).fold(0.0, f32::max);
             let scale = if brightest > 0.0 { brightest } else { 1.0 };

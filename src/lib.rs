@@ -53,9 +53,7 @@ pub use crate::igloo::{
     Construction, FaceGeometry, Layout, LayoutParams, Ring, Subdivision, MAX_FACES, MAX_SUBDIVISION,
 };
 pub use builtin::{BuiltinParams, BuiltinScene};
-pub use cache::{
-    Cache, CacheOptions, CacheScratch, CacheStats, StrandFaces, StrandSample, SurfaceSample,
-};
+pub use cache::{Cache, CacheOptions, CacheScratch, CacheStats, StrandSample, SurfaceSample};
 pub use lighting::{AreaLight, DistantLight, Emitter, Environment, EnvironmentMap, Lighting};
 pub use projection::Frame;
 pub use scene::{

@@ -65,6 +65,22 @@ impl Material {
         visibility: &[f32],
         incident: &[Vec3],
     ) -> Vec3 {
+        self.shade_spread(axis, wo, faces, visibility, None, incident)
+    }
+
+    /// [`Material::shade`] over faces that each stand for several (a cache record's bins),
+    /// where `visibility` is each one's mean `V` and `root`, if given, its mean `√V`: what the
+    /// fiber's light between fibers needs of the spread of `V` within each (a mean of `V^e`
+    /// is not the mean's `e`-th power).
+    pub(crate) fn shade_spread(
+        &self,
+        axis: Vec3,
+        wo: Vec3,
+        faces: &[WorldFace],
+        visibility: &[f32],
+        root: Option<&[f32]>,
+        incident: &[Vec3],
+    ) -> Vec3 {
         let lit = faces.iter().zip(visibility).zip(incident);
         match self {
             Material::Lambert { albedo } => {
@@ -103,17 +119,28 @@ impl Material {
                 }
                 let ms = MultipleScattering::new(fiber, faces, visibility);
                 let mut terms = PerRing::default();
-                lit.map(|((g, &v), &l)| {
+                // The light passed forward, the light scattered back, and what the point
+                // would receive with nothing in the way.
+                let (mut forward, mut back, mut open) = (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
+                for (i, ((g, &v), &l)) in lit.enumerate() {
                     let (m, through) = terms.get(g, || {
                         let sin = table.sin_theta(g.direction);
                         (table.longitudinal(sin), ms.through(sin))
                     });
-                    let back = ms.back * (m[3] * table.back_side(g.direction));
-                    l * transmitted(v, through)
-                        * g.solid_angle
-                        * (table.eval_with(g.direction, &m) + back)
-                })
-                .sum()
+                    let passed = match root {
+                        None => transmitted(v, through),
+                        Some(root) => transmitted_spread(v, root[i], through),
+                    } * (l * g.solid_angle);
+                    let once = table.eval_with(g.direction, &m);
+                    forward += passed * once;
+                    back += passed * (ms.back * (m[3] * table.back_side(g.direction)));
+                    open += l * g.solid_angle * once;
+                }
+                // The hair behind gives back at most what the hair around took from the light
+                // passed forward. Zinke's series assumes a slab of hair around the point;
+                // without the bound, light hair gained light by being covered (white hair,
+                // half covered, under an even sky: 8% above the open sky's answer).
+                forward + back.min((open - forward).max(Vec3::ZERO))
             }
         }
     }
@@ -139,7 +166,8 @@ const BACK_DENSITY: f32 = 0.7;
 ///   lobe of energy `A_b` (Zinke et al.'s series over one and three backward events, from the
 ///   fiber's mean albedos), spread evenly in azimuth over the light's side and by the
 ///   fiber's residual longitudinal lobe, weighted by how much of the point's sphere is
-///   covered (the hair around it, not assumed).
+///   covered (the hair around it, not assumed), and at most what the forward term lost
+///   against the open sky (so that covering light hair never adds light).
 struct MultipleScattering {
     /// `1 - a_f` at the nodes of `|sin θ|`.
     through: [Vec3; ALBEDO_NODES],
@@ -184,6 +212,20 @@ impl MultipleScattering {
         let f = x - k as f32;
         self.through[k] * (1.0 - f) + self.through[k + 1] * f
     }
+}
+
+/// The mean of [`transmitted`] over faces of mean visibility `mean` and mean `√V` `root`:
+/// `mean (root / mean)^(2 (1 - e))` for exponent `e`, which is exact where the faces' `V` are
+/// all one value, and where each is either 0 or one value (a bin at the edge of an opaque
+/// surface), and interpolates `ln` of the mean of `V^e` linearly in `e` between them.
+fn transmitted_spread(mean: f32, root: f32, through: Vec3) -> Vec3 {
+    if mean <= 0.0 || root <= 0.0 {
+        return Vec3::ZERO;
+    }
+    // √V >= V on [0, 1], so the ratio is at least 1 but for rounding.
+    let spread = (root / mean).max(1.0).ln();
+    let e = |t: f32| (mean * (spread * 2.0 * (1.0 - t)).exp()).min(1.0);
+    Vec3::new(e(through.x), e(through.y), e(through.z))
 }
 
 /// What a face of visibility `v` passes when each unit of its optical depth removes `through`
@@ -992,6 +1034,25 @@ mod tests {
         let gain = m / o;
         assert!(gain.min_element() > 1.0, "{m} vs {o}");
         assert!(gain.x > gain.y && gain.y > gain.z, "red gains most: {gain}");
+        // Covered hair never receives more than with nothing in the way; hair that absorbs
+        // nothing, under an even sky, receives all of that (every fiber around passes on all
+        // the light it takes).
+        let white = Fiber::new(Vec3::ZERO, 0.3, 0.3, 2f32.to_radians(), 1.55).unwrap();
+        let open = shade(&white, &vec![1.0; faces.len()]);
+        for v in [0.1, 0.5, 0.9] {
+            let covered = shade(&white, &vec![v; faces.len()]);
+            assert!(
+                covered.cmple(open).all(),
+                "visibility {v}: {covered} vs {open}"
+            );
+            assert!(
+                covered.cmpgt(open * 0.97).all(),
+                "visibility {v}: {covered} vs {open}"
+            );
+        }
+        assert!(shade(&many, &vis)
+            .cmple(shade(&many, &vec![1.0; faces.len()]))
+            .all());
     }
 
     #[test]

@@ -353,36 +353,23 @@ fn strand_light_is_what_shade_strand_shades() {
             spacing: 0.125,
         };
         let axis = (seg.p1 - seg.p0).normalize();
-        let shaded = cache
-            .shade_strand(&sample, &fiber(), wo, &mut scratch)
-            .unwrap();
-        // The record as shade_strand shades it: bins, their visibility, their unblocked light.
-        let (faces, vis, unblocked) = cache.strand_faces(&sample, &mut scratch).unwrap();
-        let (faces, vis, unblocked) = (faces.to_vec(), vis.to_vec(), unblocked.to_vec());
-        assert_eq!(fiber().shade(axis, wo, &faces, &vis, &unblocked), shaded);
-        // The light with the visibility folded in: what a material that scatters once (the
-        // fiber without its multiple scattering) shades with a visibility of 1.
-        let (folded_faces, light) = cache.strand_light(&sample, &mut scratch).unwrap();
-        let light = light.to_vec();
-        assert_eq!(folded_faces, &faces[..]);
-        assert_eq!(faces.len(), cache.strand_light_len());
-        for ((&l, &v), &u) in light.iter().zip(&vis).zip(&unblocked) {
-            assert_eq!(l, u * v);
-        }
-        let ones = vec![1.0; faces.len()];
+        // The light with the visibility folded in: a material that scatters once (the fiber
+        // without its light between fibers, which needs the visibility apart) shades it with
+        // a visibility of 1 as shade_strand does.
         let Material::Fiber(mut once) = fiber() else {
             unreachable!()
         };
         once.multiple_scattering = false;
         let once = Material::Fiber(once);
-        let shaded_once = cache
+        let shaded = cache
             .shade_strand(&sample, &once, wo, &mut scratch)
             .unwrap();
+        let (faces, light) = cache.strand_light(&sample, &mut scratch).unwrap();
+        let (faces, light) = (faces.to_vec(), light.to_vec());
+        assert_eq!(faces.len(), cache.strand_light_len());
+        let ones = vec![1.0; faces.len()];
         let folded = once.shade(axis, wo, &faces, &ones, &light);
-        assert!(
-            close(folded, shaded_once, 1e-5),
-            "{folded} vs {shaded_once}"
-        );
+        assert!(close(folded, shaded, 1e-5), "{folded} vs {shaded}");
         let total: Vec3 = faces
             .iter()
             .zip(&light)

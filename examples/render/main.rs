@@ -126,6 +126,12 @@ const GROUPS: &[Group] = &[
         flags: &[
             Flag::new("--hair-model", "M", "fiber (d'Eon/Chiang) or kajiya-kay").default("fiber"),
             Flag::new(
+                "--multiple-scattering",
+                "on|off",
+                "the fiber receives the light other fibers scatter to it (dual scattering)",
+            )
+            .default("on"),
+            Flag::new(
                 "--hair-opacity",
                 "A",
                 "strand opacity from 0 to 1 where the scene gives none",
@@ -271,6 +277,7 @@ struct Args {
     lighting: LightingChoice,
     hair_opacity: Option<f32>,
     kajiya_kay: bool,
+    multiple_scattering: bool,
     estimator: Estimator,
     rays: u32,
     bounces: u32,
@@ -298,6 +305,7 @@ impl Default for Args {
             lighting: LightingChoice::Ao,
             hair_opacity: None,
             kajiya_kay: false,
+            multiple_scattering: true,
             estimator: Estimator::Igloo,
             rays: 256,
             bounces: 0,
@@ -347,6 +355,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             }
             "--lighting" => a.lighting = LightingChoice::parse(flag, v)?,
             "--hair-opacity" => a.hair_opacity = Some(args::number(flag, v, 0.0, 1.0)?),
+            "--multiple-scattering" => a.multiple_scattering = args::on_off(flag, v)?,
             "--hair-model" => {
                 a.kajiya_kay = args::one_of(
                     flag,
@@ -461,6 +470,7 @@ struct Renderer {
     /// a transparent background.
     background: bool,
     kajiya_kay: bool,
+    multiple_scattering: bool,
     #[cfg(feature = "embree")]
     embree: Option<reference::Reference>,
     width: u32,
@@ -552,6 +562,7 @@ impl Renderer {
             ao: args.lighting == LightingChoice::Ao,
             background: matches!(args.lighting, LightingChoice::Env(_)),
             kajiya_kay: args.kajiya_kay,
+            multiple_scattering: args.multiple_scattering,
             #[cfg(feature = "embree")]
             embree,
             width: args.width,
@@ -591,10 +602,14 @@ impl Renderer {
             Material::KajiyaKay(
                 KajiyaKay::new(color, Vec3::splat(0.25), 60.0).expect("valid constants"),
             )
-        } else if color == setup::HAIR_COLOR {
-            Material::Fiber(Fiber::from_melanin(1.3, 0.0).expect("valid constants"))
         } else {
-            Material::Fiber(Fiber::from_color(color).expect("colour is finite"))
+            let mut fiber = if color == setup::HAIR_COLOR {
+                Fiber::from_melanin(1.3, 0.0).expect("valid constants")
+            } else {
+                Fiber::from_color(color).expect("colour is finite")
+            };
+            fiber.multiple_scattering = self.multiple_scattering;
+            Material::Fiber(fiber)
         }
     }
 

@@ -23,8 +23,10 @@ pub const IGLOO_MATERIAL_KAJIYA_KAY: u32 = 2;
 /// absorption fitted to the reflectance `color`, longitudinal roughness `beta_m`, azimuthal
 /// roughness `beta_n`, scale tilt `alpha` and index of refraction `eta`; averaged over the
 /// fiber's width. Energy-conserving: without absorption it scatters all the light it receives.
-/// It scatters the light it is given once: the light other fibers pass on to it (which the
-/// Rust API's fiber adds by default) is not included here.
+/// With `multiple_scattering` (the default) it also receives the light other fibers scatter
+/// to it, from the face visibility it is given: the dual-scattering approximation, where light
+/// through the hair keeps each fiber's forward scattering and the hair behind the point
+/// scatters some back, so that its colour after many bounces is about `color`.
 pub const IGLOO_MATERIAL_FIBER: u32 = 3;
 
 /// What a shaded point is made of. Fill one with `igloo_material_default`, then change the
@@ -61,10 +63,17 @@ pub struct IglooMaterial {
     pub alpha: f32,
     /// Fiber index of refraction, in (1, 4). Default 1.55 (keratin).
     pub eta: f32,
+    /// Fiber: 1 to add the light other fibers scatter to it, 0 for the fiber's own scattering
+    /// alone (see `IGLOO_MATERIAL_FIBER`). Default 1. Added after `eta`: a struct without it
+    /// (an older header's) gets 1.
+    pub multiple_scattering: u32,
 }
 
 /// The `size` values this library accepts, oldest first. A new field appends a new entry.
-const KNOWN_SIZES: [usize; 1] = [size_of::<IglooMaterial>()];
+const KNOWN_SIZES: [usize; 2] = [
+    std::mem::offset_of!(IglooMaterial, multiple_scattering),
+    size_of::<IglooMaterial>(),
+];
 
 const KINDS: [u32; 3] = [
     IGLOO_MATERIAL_LAMBERT,
@@ -88,6 +97,7 @@ impl IglooMaterial {
             beta_n: 0.3,
             alpha: 2f32.to_radians(),
             eta: 1.55,
+            multiple_scattering: 1,
         }
     }
 
@@ -109,6 +119,7 @@ impl IglooMaterial {
             self.beta_n.to_bits(),
             self.alpha.to_bits(),
             self.eta.to_bits(),
+            self.multiple_scattering,
         ]
     }
 }
@@ -220,6 +231,12 @@ pub(crate) unsafe fn read_material(ptr: *const IglooMaterial) -> Result<IglooMat
     in_range("alpha", a, a.abs() < 0.5, "(-0.5, 0.5) radians")?;
     let eta = m.eta;
     in_range("eta", eta, eta > 1.0 && eta < 4.0, "(1, 4)")?;
+    if m.multiple_scattering > 1 {
+        return Err(Failure::invalid(format!(
+            "material->multiple_scattering must be 0 or 1, got {}",
+            m.multiple_scattering
+        )));
+    }
     Ok(m)
 }
 
@@ -233,7 +250,7 @@ fn to_core(m: &IglooMaterial) -> Result<Material, Failure> {
         }
         _ => {
             let mut fiber = Fiber::with_color(color, m.beta_m, m.beta_n, m.alpha, m.eta)?;
-            fiber.multiple_scattering = false;
+            fiber.multiple_scattering = m.multiple_scattering == 1;
             Material::Fiber(fiber)
         }
     })
@@ -547,7 +564,7 @@ mod tests {
 
     #[test]
     fn sizes_and_kinds_are_checked() {
-        for size in [0u32, 4, 51, 56, u32::MAX] {
+        for size in [0u32, 4, 51, 53, 60, u32::MAX] {
             let m = IglooMaterial {
                 size,
                 ..IglooMaterial::defaults(IGLOO_MATERIAL_LAMBERT)
@@ -561,6 +578,35 @@ mod tests {
                 ..IglooMaterial::defaults(IGLOO_MATERIAL_LAMBERT)
             };
             assert!(unsafe { read_material(&m) }.is_err(), "kind {kind}");
+        }
+        let m = IglooMaterial {
+            multiple_scattering: 2,
+            ..IglooMaterial::defaults(IGLOO_MATERIAL_FIBER)
+        };
+        assert!(unsafe { read_material(&m) }.is_err());
+    }
+
+    /// A struct of the size before `multiple_scattering` was added reads as the default, 1;
+    /// the field reaches the core's fiber.
+    #[test]
+    fn an_older_material_gets_multiple_scattering() {
+        let old = IglooMaterial {
+            size: KNOWN_SIZES[0] as u32,
+            multiple_scattering: 0,
+            ..IglooMaterial::defaults(IGLOO_MATERIAL_FIBER)
+        };
+        // SAFETY: a whole struct, of which the older size is a prefix.
+        let read = unsafe { read_material(&old) }.unwrap();
+        assert_eq!(read.multiple_scattering, 1);
+        for flag in [0, 1] {
+            let m = IglooMaterial {
+                multiple_scattering: flag,
+                ..IglooMaterial::defaults(IGLOO_MATERIAL_FIBER)
+            };
+            let Material::Fiber(f) = to_core(&m).unwrap() else {
+                panic!("a fiber");
+            };
+            assert_eq!(f.multiple_scattering, flag == 1);
         }
     }
 }

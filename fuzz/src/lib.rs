@@ -281,6 +281,7 @@ pub fn blank_material() -> IglooMaterial {
         beta_n: 0.0,
         alpha: 0.0,
         eta: 0.0,
+        multiple_scattering: 0,
     }
 }
 

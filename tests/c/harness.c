@@ -1351,6 +1351,7 @@ static void test_material_default(void) {
         CHECK(m.specular.x == 0.0f && m.specular.y == 0.0f && m.specular.z == 0.0f);
         CHECK(m.exponent == 40.0f && m.beta_m == 0.3f && m.beta_n == 0.3f);
         CHECK(fabsf(m.alpha - 0.0349066f) < 1e-6f && m.eta == 1.55f);
+        CHECK(m.multiple_scattering == 1);
         EXPECT(igloo_material_default(kinds[i], NULL), IGLOO_ERROR_NULL_POINTER);
     }
     for (i = 0; i < 4; i++) {
@@ -1800,6 +1801,12 @@ static void test_shade_errors(void) {
                         IGLOO_ERROR_INVALID_ARGUMENT);
             CHECK(strstr(igloo_last_error_message(), "material->") != NULL);
         }
+        /* multiple_scattering is 0 or 1. */
+        bad = material(IGLOO_MATERIAL_FIBER);
+        bad.multiple_scattering = 2;
+        SHADE_FAILS(igloo_shade(layout64, l, p, t, &so, vis, 2 * F, &bad, view, &out_rgb),
+                    IGLOO_ERROR_INVALID_ARGUMENT);
+        CHECK(strstr(igloo_last_error_message(), "material->multiple_scattering") != NULL);
         /* A fiber's colour is a reflectance, at most 1; other kinds' colours are not bounded. */
         bad = material(IGLOO_MATERIAL_FIBER);
         bad.color.y = 1.5f;
@@ -1812,7 +1819,7 @@ static void test_shade_errors(void) {
     }
     /* The material's size and kind. */
     {
-        const uint32_t sizes[5] = {0, 4, sizeof(IglooMaterial) - 4, sizeof(IglooMaterial) + 4,
+        const uint32_t sizes[5] = {0, 4, sizeof(IglooMaterial) - 2, sizeof(IglooMaterial) + 4,
                                    UINT32_MAX};
         const uint32_t kinds[3] = {0, 4, UINT32_MAX};
         for (i = 0; i < 5; i++) {
@@ -1887,14 +1894,21 @@ static void test_shade_values(void) {
                    1e-3));
     /* The default (nearly white) fiber conserves energy: about 1. */
     CHECK(close_to(shade_simple(l256, one, IGLOO_MATERIAL_FIBER, 1, all_visible), 1.0, 0.05));
-    /* Half visibility halves the result, exactly, for every material. */
+    /* Half visibility halves the result, exactly, for every material that scatters once;
+     * a fiber with the light between fibers gets more than half (the half-covered faces pass
+     * on what the hair scatters forward, and the hair scatters some back), never more than
+     * with nothing in the way. */
     {
         uint32_t kind;
         for (kind = IGLOO_MATERIAL_LAMBERT; kind <= IGLOO_MATERIAL_FIBER; kind++) {
             int strand = kind != IGLOO_MATERIAL_LAMBERT;
             full = shade_simple(l256, one, kind, strand, all_visible);
             half = shade_simple(l256, one, kind, strand, half_visible);
-            CHECK(full > 0.5f && half == 0.5f * full);
+            if (kind == IGLOO_MATERIAL_FIBER) {
+                CHECK(full > 0.5f && half > 0.5f * full && half <= full);
+            } else {
+                CHECK(full > 0.5f && half == 0.5f * full);
+            }
         }
     }
 

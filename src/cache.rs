@@ -43,7 +43,7 @@ use crate::primitives::{Segment, ShadingPoint};
 use crate::projection::Frame;
 use crate::query::{Options, Workspace};
 use crate::scene::{face_directions_into, Scene, WorldFace};
-use crate::shading::Material;
+use crate::shading::{light_through_hair, Material};
 use crate::Error;
 use glam::Vec3;
 use half::f16;
@@ -82,6 +82,12 @@ pub struct CacheOptions {
     /// times that along the strands. No threshold told the two apart (0.3 to 0.85 fell back
     /// on fur nearly everywhere, and let straight.hair's error rise at 0.7).
     pub strand_contrast: f32,
+    /// What the hair's fibers pass on forward of the light they meet, per colour channel
+    /// ([`crate::Fiber::mean_albedos`]'s first): surface records receive each face's light
+    /// through the hair as [`crate::shading::light_through_hair`] gives it. 0 (the default):
+    /// the hair dims the light to surfaces as grey occluders. Strand records are not
+    /// changed: a fiber's light between fibers is its own.
+    pub hair_forward: Vec3,
 }
 
 impl Default for CacheOptions {
@@ -92,6 +98,7 @@ impl Default for CacheOptions {
             contrast: 0.2,
             refine: 2,
             strand_contrast: 0.0,
+            hair_forward: Vec3::ZERO,
         }
     }
 }
@@ -326,6 +333,12 @@ impl Cache {
             return Err(Error::invalid(format!(
                 "cache: contrast must be at least 0 and refine at most {MAX_REFINE}, got {} and {}",
                 config.contrast, config.refine
+            )));
+        }
+        let f = config.hair_forward;
+        if !(f.is_finite() && f.min_element() >= 0.0 && f.max_element() <= 1.0) {
+            return Err(Error::invalid(format!(
+                "cache: hair_forward must be in [0, 1] in every channel, got {f}"
             )));
         }
         if !(config.strand_contrast >= 0.0) {
@@ -701,8 +714,12 @@ impl Cache {
         self.lighting
             .incident(&self.layout, point, &self.opts, &mut s.incident)?;
         face_directions_into(&self.layout, point, &self.opts, &mut s.faces);
-        let lit = s.faces.iter().zip(&s.visibility).zip(&s.incident);
         Ok(if point.hemispheres() == 1 {
+            if self.config.hair_forward != Vec3::ZERO {
+                let forward = self.config.hair_forward;
+                light_through_hair(&mut s.visibility[..n], &mut s.incident[..n], forward);
+            }
+            let lit = s.faces.iter().zip(&s.visibility).zip(&s.incident);
             let mut e = [Vec3::ZERO; 3];
             for ((f, &v), &l) in lit {
                 let l = l * v;
@@ -712,6 +729,7 @@ impl Cache {
             }
             Record::Surface(e)
         } else {
+            let lit = s.faces.iter().zip(&s.visibility).zip(&s.incident);
             let per = self.bins.len();
             let f = self.layout.face_count();
             // Per bin `Σ V L ω`, `Σ V ω` and `Σ √V ω`.

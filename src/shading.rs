@@ -177,15 +177,8 @@ struct MultipleScattering {
 
 impl MultipleScattering {
     fn new(fiber: &Fiber, faces: &[WorldFace], visibility: &[f32]) -> MultipleScattering {
-        let last = (ALBEDO_NODES - 1) as f32;
-        let albedos: [(Vec3, Vec3); ALBEDO_NODES] =
-            std::array::from_fn(|k| fiber.albedos(k as f32 / last));
-        // Means over the sphere, uniform in sin θ: the trapezoid rule on the nodes.
-        let mean = |pick: fn(&(Vec3, Vec3)) -> Vec3| {
-            let sum: Vec3 = albedos.iter().map(pick).sum();
-            (sum - 0.5 * (pick(&albedos[0]) + pick(&albedos[ALBEDO_NODES - 1]))) / last
-        };
-        let (a_f, a_b) = (mean(|a| a.0), mean(|a| a.1));
+        let albedos = fiber.albedo_nodes();
+        let (a_f, a_b) = mean_albedos(&albedos);
         let d = (Vec3::ONE - a_f * a_f).max(Vec3::splat(1e-3));
         let a_back = a_b * a_f * a_f / d + a_b * a_b * a_b * a_f * a_f / (d * d * d);
         let (open, all) = faces
@@ -211,6 +204,48 @@ impl MultipleScattering {
         let k = (x as usize).min(ALBEDO_NODES - 2);
         let f = x - k as f32;
         self.through[k] * (1.0 - f) + self.through[k + 1] * f
+    }
+}
+
+/// [`Fiber::albedos`] at `|sin θ|` evenly spaced on `[0, 1]`.
+type AlbedoNodes = [(Vec3, Vec3); ALBEDO_NODES];
+
+/// The means over the sphere of albedo nodes, uniform in `sin θ`: the trapezoid rule.
+fn mean_albedos(albedos: &AlbedoNodes) -> (Vec3, Vec3) {
+    let last = (ALBEDO_NODES - 1) as f32;
+    let mean = |pick: fn(&(Vec3, Vec3)) -> Vec3| {
+        let sum: Vec3 = albedos.iter().map(pick).sum();
+        (sum - 0.5 * (pick(&albedos[0]) + pick(&albedos[ALBEDO_NODES - 1]))) / last
+    };
+    (mean(|a| a.0), mean(|a| a.1))
+}
+
+impl Fiber {
+    fn albedo_nodes(&self) -> AlbedoNodes {
+        let last = (ALBEDO_NODES - 1) as f32;
+        std::array::from_fn(|k| self.albedos(k as f32 / last))
+    }
+
+    /// [`Fiber::albedos`] averaged over all directions of the light: what hair of this fiber
+    /// passes on forward and back where the strands' directions are not known (light through
+    /// the hair onto a surface, [`light_through_hair`]).
+    pub fn mean_albedos(&self) -> (Vec3, Vec3) {
+        mean_albedos(&self.albedo_nodes())
+    }
+}
+
+/// Folds into each face's incident light what it passes through hair whose fibers pass on
+/// `forward` of the light they meet ([`Fiber::mean_albedos`]), and sets the face's visibility
+/// to 1: a face of visibility `V` passes `V^(1 - forward)` (per colour channel; `V` itself
+/// where `forward` is 0, 0 where `V` is). For points that scatter the light once, the ground
+/// or a head under hair: [`Material::shade`] over the result is their light with the hair's
+/// forward scattering, where the visibility alone dims the light as grey occluders would.
+/// A fiber with [`Fiber::multiple_scattering`] does this itself.
+pub fn light_through_hair(visibility: &mut [f32], incident: &mut [Vec3], forward: Vec3) {
+    let through = Vec3::ONE - forward.clamp(Vec3::ZERO, Vec3::ONE);
+    for (v, l) in visibility.iter_mut().zip(incident) {
+        *l *= transmitted(*v, through);
+        *v = 1.0;
     }
 }
 
@@ -1053,6 +1088,33 @@ mod tests {
         assert!(shade(&many, &vis)
             .cmple(shade(&many, &vec![1.0; faces.len()]))
             .all());
+    }
+
+    /// Light through hair onto a surface: unchanged where nothing covers a face or the hair
+    /// passes nothing on, none where a face is blocked, `V^(1 - forward)` between.
+    #[test]
+    fn light_through_hair_passes_what_fibers_pass_forward() {
+        let forward = Vec3::new(0.3, 0.2, 0.1);
+        let mut vis = [0.0, 1.0, 0.5, 0.5];
+        let mut light = [Vec3::splat(2.0); 4];
+        light_through_hair(&mut vis[..3], &mut light[..3], forward);
+        light_through_hair(&mut vis[3..], &mut light[3..], Vec3::ZERO);
+        assert_eq!(vis, [1.0; 4]);
+        assert_eq!(light[0], Vec3::ZERO);
+        assert_eq!(light[1], Vec3::splat(2.0));
+        let want = Vec3::new(0.5f32.powf(0.7), 0.5f32.powf(0.8), 0.5f32.powf(0.9)) * 2.0;
+        assert!((light[2] - want).abs().max_element() < 1e-6, "{}", light[2]);
+        assert!(
+            (light[3] - Vec3::ONE).abs().max_element() < 1e-6,
+            "{}",
+            light[3]
+        );
+        // A brown fiber passes on more red than blue, and less than all.
+        let (f, b) = Fiber::from_melanin(1.3, 0.0).unwrap().mean_albedos();
+        assert!(
+            f.x > f.y && f.y > f.z && (f + b).max_element() < 1.0,
+            "{f} {b}"
+        );
     }
 
     #[test]

@@ -28,10 +28,10 @@ use common::{DENSITY_BEYOND, DENSITY_RESOLUTION, FACES, NEAR_SEGMENTS};
 use glam::Vec3;
 use igloo::io::SceneDescription;
 use igloo::lighting::Lighting;
-use igloo::shading::{Fiber, KajiyaKay, Material};
+use igloo::shading::{light_through_hair, Fiber, KajiyaKay, Material};
 use igloo::{
-    Cache, CacheOptions, CacheScratch, CacheStats, Layout, LayoutParams, Options, Quality, Scene,
-    ShadingPoint, StrandSample, SurfaceSample, Workspace, WorldFace,
+    Cache, CacheOptions, CacheScratch, CacheStats, Layout, LayoutParams, Options, PointKind,
+    Quality, Scene, ShadingPoint, StrandSample, SurfaceSample, Workspace, WorldFace,
 };
 use rayon::prelude::*;
 use setup::{LightingChoice, ShadingData};
@@ -471,6 +471,9 @@ struct Renderer {
     background: bool,
     kajiya_kay: bool,
     multiple_scattering: bool,
+    /// What the hair's fibers pass on forward to the surfaces under them, with
+    /// `multiple_scattering` ([`Fiber::mean_albedos`]); none under AO or Kajiya-Kay hair.
+    hair_forward: Option<Vec3>,
     #[cfg(feature = "embree")]
     embree: Option<reference::Reference>,
     width: u32,
@@ -543,6 +546,21 @@ impl Renderer {
         if args.density.is_some() {
             scene = scene.with_density(DENSITY_RESOLUTION);
         }
+        // The hair's fiber for the light it passes on to surfaces: that of its mean colour.
+        let hair_forward = (args.multiple_scattering
+            && !args.kajiya_kay
+            && args.lighting != LightingChoice::Ao
+            && !shading.seg_colors.is_empty())
+        .then(|| {
+            let sum: Vec3 = shading.seg_colors.iter().sum();
+            let mean = sum / shading.seg_colors.len() as f32;
+            let fiber = if shading.seg_colors.iter().all(|&c| c == setup::HAIR_COLOR) {
+                Fiber::from_melanin(1.3, 0.0)
+            } else {
+                Fiber::from_color(mean)
+            };
+            fiber.map_or(Vec3::ZERO, |f| f.mean_albedos().0)
+        });
         let opts = Options {
             far_field: args.far_field,
             density_beyond: args.density.map(|d| d * unit),
@@ -563,6 +581,7 @@ impl Renderer {
             background: matches!(args.lighting, LightingChoice::Env(_)),
             kajiya_kay: args.kajiya_kay,
             multiple_scattering: args.multiple_scattering,
+            hair_forward,
             #[cfg(feature = "embree")]
             embree,
             width: args.width,
@@ -572,6 +591,7 @@ impl Renderer {
                 .then_some(CacheOptions {
                     max_bytes: (args.cache_memory as usize) << 20,
                     strand_contrast: args.cache_strands,
+                    hair_forward: hair_forward.unwrap_or(Vec3::ZERO),
                     ..CacheOptions::default()
                 }),
             pixel_angle,
@@ -651,6 +671,9 @@ impl Renderer {
             .incident(&self.layout, point, &self.opts, &mut st.incident)
             .map_err(|e| e.to_string())?;
         let n = st.faces.len();
+        if let (Some(forward), PointKind::Surface) = (self.hair_forward, point.kind) {
+            light_through_hair(&mut st.vis[..n], &mut st.incident[..n], forward);
+        }
         let l = material.shade(point.axis, wo, &st.faces, &st.vis[..n], &st.incident[..n]);
         st.visibility_ns += (t1 - t0).as_nanos() as u64;
         st.shading_ns += t1.elapsed().as_nanos() as u64;

@@ -260,7 +260,9 @@ mod tests {
     /// between fibers is counted, which is what igloo's approximation stands for), against
     /// igloo's with and without it. Measured, 97 points at 1,024 paths each: with multiple
     /// scattering the mean differs from the paths' by +3.7% (red), +1.7% (green) and +1.1%
-    /// (blue); without it by -8.8%, -5.3% and -2.6%.
+    /// (blue); without it by -8.8%, -5.3% and -2.6%. The ground under the hair, 48 points,
+    /// with the light the fibers pass on to it: +1.7%, +1.3%, +1.1%; as grey occluders: -6.3%,
+    /// -3.3%, -1.2%.
     #[test]
     fn multiple_scattering_matches_paths_between_fibers() {
         let _pools = crate::tests::THREAD_POOLS
@@ -324,5 +326,35 @@ mod tests {
             "with multiple scattering: {with}"
         );
         assert!(without.x < -0.06, "without: {without}");
+
+        // The ground under the hair (y = -1.9) receives the light the fibers pass on forward.
+        let grey = Renderer::new(
+            &Args {
+                multiple_scattering: false,
+                ..args
+            },
+            SceneChoice::Builtin.load(None).unwrap(),
+            Layout::new(LayoutParams::new(256)).unwrap(),
+            r.lighting.clone(),
+        )
+        .unwrap();
+        let ground = Material::Lambert {
+            albedo: Vec3::splat(0.8),
+        };
+        let (mut paths, mut with, mut without) = (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
+        for i in 0..48 {
+            // Rings of radius 0.3 to 1.7 about the point under the ball's centre.
+            let (radius, angle) = (0.3 + 1.4 * (i % 6) as f32 / 5.0, 0.8 * i as f32);
+            let p = Vec3::new(radius * angle.cos(), -1.9 + 1e-4, radius * angle.sin());
+            let point = ShadingPoint::surface(p, Vec3::Y);
+            let wo = (r.camera.eye - p).normalize();
+            paths += reference.shade(point, wo, &ground, &r.lighting, &scatterers);
+            with += r.shade(point, wo, &ground, &mut st).unwrap();
+            without += grey.shade(point, wo, &ground, &mut st).unwrap();
+        }
+        let (with, without) = (with / paths - 1.0, without / paths - 1.0);
+        eprintln!("ground: igloo {with} / {without} (relative)");
+        assert!(with.abs().max_element() < 0.05, "ground, with: {with}");
+        assert!(without.x < -0.05, "ground, without: {without}");
     }
 }

@@ -148,6 +148,7 @@ pub unsafe extern "C" fn igloo_cache_new(
                 contrast: c.contrast,
                 refine: c.refine,
                 strand_contrast: c.strand_contrast,
+                ..CacheOptions::default()
             }
         };
         let out = out_ptr(out_cache, "out_cache")?;

@@ -88,6 +88,14 @@ pub struct CacheOptions {
     /// the hair dims the light to surfaces as grey occluders. Strand records are not
     /// changed: a fiber's light between fibers is its own.
     pub hair_forward: Vec3,
+    /// Strand records keep each bin's visibility apart from its light (its mean `V` and mean
+    /// `√V`), which a fiber's light between fibers needs ([`crate::Fiber::multiple_scattering`]):
+    /// three values a bin instead of one under white light, five instead of three under
+    /// coloured light. Off, records keep `V · L` alone and every strand sample is shaded as if
+    /// it scattered the light once (a fiber then receives only the light that passes the
+    /// hair). On by default; turn it off when no strand material needs it (Kajiya-Kay hair,
+    /// ambient occlusion).
+    pub keep_visibility: bool,
 }
 
 impl Default for CacheOptions {
@@ -99,6 +107,7 @@ impl Default for CacheOptions {
             refine: 2,
             strand_contrast: 0.0,
             hair_forward: Vec3::ZERO,
+            keep_visibility: true,
         }
     }
 }
@@ -513,8 +522,13 @@ impl Cache {
             }));
         }
         let n = scratch.bins.len();
-        let (light, vis) = halves.split_at(halves.len() - 2 * n);
-        let (vis, root) = vis.split_at(n);
+        let apart = if self.config.keep_visibility {
+            2 * n
+        } else {
+            0
+        };
+        let (light, vis) = halves.split_at(halves.len() - apart);
+        let (vis, root) = vis.split_at(apart / 2);
         scratch.radiance.clear();
         if light.len() == n {
             let grey = light.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
@@ -526,11 +540,16 @@ impl Cache {
             scratch.radiance.extend(rgb);
         }
         scratch.bin_visibility.clear();
-        scratch
-            .bin_visibility
-            .extend(vis.iter().map(|v| v.to_f32()));
         scratch.bin_root.clear();
-        scratch.bin_root.extend(root.iter().map(|v| v.to_f32()));
+        if self.config.keep_visibility {
+            scratch
+                .bin_visibility
+                .extend(vis.iter().map(|v| v.to_f32()));
+            scratch.bin_root.extend(root.iter().map(|v| v.to_f32()));
+        } else {
+            scratch.bin_visibility.resize(n, 1.0);
+            scratch.bin_root.resize(n, 1.0);
+        }
         Ok(axis)
     }
 
@@ -745,11 +764,19 @@ impl Cache {
             // `V` and of `√V`.
             let mut light = Vec::with_capacity(bins.len());
             let mut vis = Vec::with_capacity(2 * bins.len());
+            let keep = self.config.keep_visibility;
             for (i, &(vl, v, _)) in bins.iter().enumerate() {
-                light.push(if v > 0.0 { vl / v } else { Vec3::ZERO });
-                vis.push((v / self.bins[i % per].solid_angle).min(1.0));
+                light.push(match keep {
+                    true if v > 0.0 => vl / v,
+                    true => Vec3::ZERO,
+                    // Without the visibility apart: the mean `V · L`.
+                    false => vl / self.bins[i % per].solid_angle,
+                });
+                if keep {
+                    vis.push((v / self.bins[i % per].solid_angle).min(1.0));
+                }
             }
-            for (i, &(_, _, root)) in bins.iter().enumerate() {
+            for (i, &(_, _, root)) in bins.iter().enumerate().filter(|_| keep) {
                 vis.push((root / self.bins[i % per].solid_angle).min(1.0));
             }
             // Relative to the brightest value, so that no light overflows half precision.

@@ -700,3 +700,43 @@ fn surface_samples_refine_where_the_records_differ() {
     assert!(fine < 0.75 * coarse, "refined {fine}, unrefined {coarse}");
     assert!(many > few);
 }
+
+#[test]
+fn records_without_the_visibility_apart_are_smaller_and_shade_the_same() {
+    // A Kajiya-Kay strand scatters the light once: records that keep only `V · L` shade it as
+    // records with the visibility apart do, in a third of the memory under white light. A
+    // fiber's light between fibers needs the visibility: without it the fiber receives only
+    // the light that passes the hair, as if it scattered once.
+    let mut s = setup();
+    s.lighting = Lighting::ambient();
+    let wo = Vec3::new(0.1, 0.3, 1.0).normalize();
+    let (strands, _) = samples(&s);
+    let kept = cache(&s, CacheOptions::default());
+    let folded = cache(
+        &s,
+        CacheOptions {
+            keep_visibility: false,
+            ..Default::default()
+        },
+    );
+    let Material::Fiber(mut once) = fiber() else {
+        unreachable!()
+    };
+    once.multiple_scattering = false;
+    let once = Material::Fiber(once);
+    let mut scratch = CacheScratch::default();
+    for x in &strands[..200] {
+        for m in [kajiya_kay(), once.clone()] {
+            let a = kept.shade_strand(x, &m, wo, &mut scratch).unwrap();
+            let b = folded.shade_strand(x, &m, wo, &mut scratch).unwrap();
+            assert!(close(a, b, 2e-3), "{m:?}: {a} vs {b}");
+        }
+        let many = folded.shade_strand(x, &fiber(), wo, &mut scratch).unwrap();
+        let single = folded.shade_strand(x, &once, wo, &mut scratch).unwrap();
+        assert_eq!(many, single);
+    }
+    let (k, f) = (kept.stats(), folded.stats());
+    assert_eq!(k.records, f.records);
+    eprintln!("bytes: {} kept apart, {} folded", k.bytes, f.bytes);
+    assert!(f.bytes < k.bytes * 3 / 5, "{} vs {}", f.bytes, k.bytes);
+}

@@ -592,6 +592,8 @@ impl Renderer {
                     max_bytes: (args.cache_memory as usize) << 20,
                     strand_contrast: args.cache_strands,
                     hair_forward: hair_forward.unwrap_or(Vec3::ZERO),
+                    // Only a fiber's light between fibers needs the visibility apart.
+                    keep_visibility: hair_forward.is_some(),
                     ..CacheOptions::default()
                 }),
             pixel_angle,

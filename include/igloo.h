@@ -939,6 +939,25 @@ enum IglooStatus igloo_lighting_set_constant(struct IglooLighting *lighting,
                                              struct IglooVec3 radiance);
 
 /**
+ * Sets what the hair passes on forward, per colour channel, of the light it meets on its
+ * way to a surface (the ground, a head): `igloo_fiber_albedos`' `forward` for the hair's
+ * fiber. A surface point shaded with this lighting (`igloo_shade` without
+ * `IGLOO_STRAND_POINT`, and a cache's surface records) then receives through a face of
+ * visibility `V` the light times `V^(1 - forward)` instead of `V`: brighter, coloured shadows
+ * under light hair. Default {0, 0, 0}: the hair dims the light to surfaces as grey occluders.
+ * Strand points are not changed (a fiber's `multiple_scattering` is its own).
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (a channel
+ * NaN or outside [0, 1]; the lighting is then unchanged), `IGLOO_ERROR_PANIC`. Not
+ * thread-safe: no other thread may use `lighting` during the call.
+ *
+ * # Safety
+ * `lighting` must be NULL or a live lighting that no other thread is using.
+ */
+enum IglooStatus igloo_lighting_set_hair_forward(struct IglooLighting *lighting,
+                                                 struct IglooVec3 forward);
+
+/**
  * Sets the environment to a sky gradient linear in `cos` of the angle from `up`: radiance
  * `top` straight up, `bottom` straight down, their mean at the horizon (`L(w) = (top + bottom)
  * / 2 + (top - bottom) / 2 * dot(w, up)`), integrated over each face exactly. Replaces any
@@ -1270,6 +1289,26 @@ void igloo_scene_free(struct IglooScene *scene);
  */
 enum IglooStatus igloo_material_default(uint32_t kind,
                                         struct IglooMaterial *out);
+
+/**
+ * What hair of fiber `material` passes on of the light it meets, averaged over the light's
+ * directions, per colour channel: `*out_forward` the share scattered on forward (onto the far
+ * side of a fiber from the light), `*out_backward` the share scattered back; their sum is the
+ * fiber's albedo (about 1 without absorption). `forward` is what
+ * `igloo_lighting_set_hair_forward` takes for surfaces under this hair. Either output may be
+ * NULL; the others are written only on success.
+ *
+ * Returns `IGLOO_ERROR_NULL_POINTER` (`material`), `IGLOO_ERROR_INVALID_ARGUMENT` (a material
+ * `igloo_shade` would refuse, or one not of kind `IGLOO_MATERIAL_FIBER`), `IGLOO_ERROR_PANIC`.
+ * Thread-safe.
+ *
+ * # Safety
+ * `material` must be NULL or point to a readable `IglooMaterial` of its `size`; each output
+ * NULL or writable.
+ */
+enum IglooStatus igloo_fiber_albedos(const struct IglooMaterial *material,
+                                     struct IglooVec3 *out_forward,
+                                     struct IglooVec3 *out_backward);
 
 /**
  * The radiance leaving a shading point toward the eye, from its per-face visibility, the

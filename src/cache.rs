@@ -16,9 +16,11 @@
 //!   thinner than a pixel, so a lattice shares records between strands where records along
 //!   each would not be (fur, sparse hair at a few pixels a strand); at the surface of dense
 //!   hair it is wrong (see the option). A record keeps, per bin of azimuthally adjacent faces
-//!   of one ring (at most [`CacheOptions::azimuth_bins`] a ring), the bin's mean visibility and
-//!   the light arriving through it where nothing blocks it; what depends on the eye and on the sample's own tangent (the fiber or Kajiya-Kay
-//!   lobe) is evaluated per sample over the bins, as directions, instead of over the faces.
+//!   of one ring (at most [`CacheOptions::azimuth_bins`] a ring), the mean of `V · L` over the
+//!   bin, or with [`CacheOptions::keep_visibility`] (for a fiber's light between fibers) the
+//!   light arriving where nothing blocks it and the bin's means of `V` and `√V` apart; what
+//!   depends on the eye and on the sample's own tangent (the fiber or Kajiya-Kay lobe) is
+//!   evaluated per sample over the bins, as directions, instead of over the faces.
 //! - **On a triangle** records lie on a barycentric lattice of the given spacing; a sample
 //!   interpolates the three records of its lattice cell, or, where they differ by more than
 //!   [`CacheOptions::contrast`], those of a finer lattice. A record keeps the vector irradiance
@@ -186,13 +188,12 @@ enum Record {
         /// The light it receives in all, `Σ V (r + g + b) ω` over the faces, to compare
         /// records.
         total: f32,
-        /// Per bin, hemisphere 0's bins then hemisphere 1's, the light arriving where nothing
-        /// blocks it (the mean of `L` weighted by `V`) over `scale`, RGB or one value a bin
-        /// where every bin is grey (white light); then per bin its mean visibility `V`; then
-        /// per bin its mean `√V` (the spread of `V` in the bin, for the fiber's light between
-        /// fibers). In
-        /// half precision (11 significant bits: a relative rounding of 2^-11, below the
-        /// igloo's own error).
+        /// Per bin, hemisphere 0's bins then hemisphere 1's, over `scale`, RGB or one value a
+        /// bin where every bin is grey (white light): the mean `V · L`, or with
+        /// [`CacheOptions::keep_visibility`] the light arriving where nothing blocks it (the
+        /// mean of `L` weighted by `V`) followed by each bin's mean `V` and then its mean `√V`
+        /// (the spread of `V` in the bin). In half precision (11 significant bits: a relative
+        /// rounding of 2^-11, below the igloo's own error).
         halves: Arc<[f16]>,
     },
     /// Vector irradiance per colour channel.

@@ -220,20 +220,6 @@ fn mean_albedos(albedos: &AlbedoNodes) -> (Vec3, Vec3) {
     (mean(|a| a.0), mean(|a| a.1))
 }
 
-impl Fiber {
-    fn albedo_nodes(&self) -> AlbedoNodes {
-        let last = (ALBEDO_NODES - 1) as f32;
-        std::array::from_fn(|k| self.albedos(k as f32 / last))
-    }
-
-    /// [`Fiber::albedos`] averaged over all directions of the light: what hair of this fiber
-    /// passes on forward and back where the strands' directions are not known (light through
-    /// the hair onto a surface, [`light_through_hair`]).
-    pub fn mean_albedos(&self) -> (Vec3, Vec3) {
-        mean_albedos(&self.albedo_nodes())
-    }
-}
-
 /// Folds into each face's incident light what it passes through hair whose fibers pass on
 /// `forward` of the light they meet ([`Fiber::mean_albedos`]), and sets the face's visibility
 /// to 1: a face of visibility `V` passes `V^(1 - forward)` (per colour channel; `V` itself
@@ -648,6 +634,18 @@ impl Fiber {
             }
         }
         (forward, backward)
+    }
+
+    /// [`Fiber::albedos`] averaged over all directions of the light: what hair of this fiber
+    /// passes on forward and back where the strands' directions are not known (light through
+    /// the hair onto a surface, [`light_through_hair`]).
+    pub fn mean_albedos(&self) -> (Vec3, Vec3) {
+        mean_albedos(&self.albedo_nodes())
+    }
+
+    fn albedo_nodes(&self) -> AlbedoNodes {
+        let last = (ALBEDO_NODES - 1) as f32;
+        std::array::from_fn(|k| self.albedos(k as f32 / last))
     }
 }
 

@@ -740,3 +740,45 @@ fn records_without_the_visibility_apart_are_smaller_and_shade_the_same() {
     eprintln!("bytes: {} kept apart, {} folded", k.bytes, f.bytes);
     assert!(f.bytes < k.bytes * 3 / 5, "{} vs {}", f.bytes, k.bytes);
 }
+
+#[test]
+fn surface_records_receive_what_the_hair_passes_forward() {
+    // With the hair's forward albedo the ground under it is lit more, and more in the channel
+    // the hair passes most; a surface point the hair does not cover is unchanged.
+    let s = setup();
+    let (_, surfaces) = samples(&s);
+    let grey = cache(&s, CacheOptions::default());
+    let forward = Vec3::new(0.35, 0.2, 0.07);
+    let through = cache(
+        &s,
+        CacheOptions {
+            hair_forward: forward,
+            ..Default::default()
+        },
+    );
+    let mut scratch = CacheScratch::default();
+    let (mut a, mut b) = (Vec3::ZERO, Vec3::ZERO);
+    for x in &surfaces {
+        let g = grey.irradiance(x, &mut scratch).unwrap();
+        let t = through.irradiance(x, &mut scratch).unwrap();
+        assert!(t.cmpge(g * (1.0 - 1e-5)).all(), "{t} vs {g}");
+        (a, b) = (a + g, b + t);
+    }
+    let gain = b / a;
+    assert!(
+        gain.x > gain.y && gain.y > gain.z && gain.z >= 1.0,
+        "{gain}"
+    );
+    assert!(gain.x > 1.01, "{gain}");
+    let bad = Cache::new(
+        s.scene.clone(),
+        s.layout.clone(),
+        s.lighting.clone(),
+        opts(),
+        CacheOptions {
+            hair_forward: Vec3::new(1.5, 0.0, 0.0),
+            ..Default::default()
+        },
+    );
+    assert!(bad.is_err());
+}

@@ -159,31 +159,11 @@ fn furnace_reference(
     sum
 }
 
-/// igloo's fiber under the same furnace, integrated over the same kind of grid.
+/// igloo's fiber under the same furnace, integrated over the same kind of grid: the light it
+/// sends to both sides ([`split_igloo`]).
 fn furnace_igloo(fiber: &Fiber, theta_o: f64, n_theta: usize, n_phi: usize) -> [f64; 3] {
-    let t = Vec3::Z;
-    let wo = Vec3::new(theta_o.cos() as f32, 0.0, theta_o.sin() as f32);
-    let table = fiber.prepare(t, wo);
-    let (d_theta, d_phi) = (PI / n_theta as f64, 2.0 * PI / n_phi as f64);
-    let mut sum = [0.0; 3];
-    for i in 0..n_theta {
-        let theta_i = -0.5 * PI + d_theta * (i as f64 + 0.5);
-        let (sin_i, cos_i) = theta_i.sin_cos();
-        for j in 0..n_phi {
-            let phi = -PI + d_phi * (j as f64 + 0.5);
-            let wi = Vec3::new(
-                (cos_i * phi.cos()) as f32,
-                (cos_i * phi.sin()) as f32,
-                sin_i as f32,
-            );
-            let f = table.eval(wi);
-            let w = cos_i * d_theta * d_phi;
-            for c in 0..3 {
-                sum[c] += f64::from(f[c]) * w;
-            }
-        }
-    }
-    sum
+    let (forward, backward) = split_igloo(fiber, theta_o, n_theta, n_phi);
+    std::array::from_fn(|c| forward[c] + backward[c])
 }
 
 fn params(fiber: &Fiber) -> Params {
@@ -268,8 +248,9 @@ fn fiber_seen_along_its_tangent_is_finite() {
     }
 }
 
-/// igloo's fiber under the furnace of [`furnace_igloo`], its light split by where it goes: onto
-/// the far side of the fiber from the light (`|φ| > π/2`, forward) and back.
+/// igloo's fiber under a white furnace toward `theta` (by reciprocity, lit from `theta`),
+/// `∫ f dω` over an `n_theta x n_phi` grid, split by where the light goes: onto the far side
+/// of the fiber from the light (`|φ| > π/2`, forward) and back.
 fn split_igloo(fiber: &Fiber, theta: f64, n_theta: usize, n_phi: usize) -> ([f64; 3], [f64; 3]) {
     let t = Vec3::Z;
     // By reciprocity the light's direction plays the eye's part.

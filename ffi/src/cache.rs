@@ -136,9 +136,10 @@ pub unsafe extern "C" fn igloo_cache_new(
         // SAFETY (these five): the caller's promises above.
         let scene = unsafe { object(scene, "scene") }?;
         let layout = &unsafe { object(layout, "layout") }?.inner;
-        let lighting = &unsafe { object(lighting, "lighting") }?.inner;
+        let c_lighting = unsafe { object(lighting, "lighting") }?;
+        let lighting = &c_lighting.inner;
         let query = unsafe { options::read(options) }?;
-        let config = if cache_options.is_null() {
+        let mut config = if cache_options.is_null() {
             CacheOptions::default()
         } else {
             let c = unsafe { object(cache_options, "cache_options") }?;
@@ -151,6 +152,7 @@ pub unsafe extern "C" fn igloo_cache_new(
                 ..CacheOptions::default()
             }
         };
+        config.hair_forward = c_lighting.hair_forward;
         let out = out_ptr(out_cache, "out_cache")?;
         if query.strand_point {
             return Err(Failure::invalid(

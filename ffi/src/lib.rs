@@ -39,8 +39,9 @@ pub use layout::{
 pub use lighting::{
     igloo_lighting_add_disk, igloo_lighting_add_distant, igloo_lighting_add_rect,
     igloo_lighting_add_sphere, igloo_lighting_free, igloo_lighting_light_count, igloo_lighting_new,
-    igloo_lighting_set_constant, igloo_lighting_set_environment_map, igloo_lighting_set_sky,
-    IglooLighting, IGLOO_MAX_ENVIRONMENT_TEXELS, IGLOO_MAX_LIGHTS,
+    igloo_lighting_set_constant, igloo_lighting_set_environment_map,
+    igloo_lighting_set_hair_forward, igloo_lighting_set_sky, IglooLighting,
+    IGLOO_MAX_ENVIRONMENT_TEXELS, IGLOO_MAX_LIGHTS,
 };
 pub use options::{
     igloo_visibility_options_default, IglooVisibilityOptions, IGLOO_COUNT_HIDDEN_STRANDS,
@@ -55,7 +56,7 @@ pub use scene::{
     IGLOO_NO_STRAND,
 };
 pub use shade::{
-    igloo_material_default, igloo_shade, IglooMaterial, IGLOO_MATERIAL_FIBER,
+    igloo_fiber_albedos, igloo_material_default, igloo_shade, IglooMaterial, IGLOO_MATERIAL_FIBER,
     IGLOO_MATERIAL_KAJIYA_KAY, IGLOO_MATERIAL_LAMBERT,
 };
 pub use visibility::{igloo_visibility, IglooSegment, IglooVec3};

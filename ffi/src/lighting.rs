@@ -37,6 +37,8 @@ pub const IGLOO_MAX_ENVIRONMENT_TEXELS: usize = 134217728;
 /// the caller's bug (a data race).
 pub struct IglooLighting {
     pub(crate) inner: Lighting,
+    /// What the hair passes on forward to surfaces (`igloo_lighting_set_hair_forward`).
+    pub(crate) hair_forward: Vec3,
 }
 
 /// The most a coordinate or size of a light may be in magnitude: squared distances must stay
@@ -58,6 +60,7 @@ pub unsafe extern "C" fn igloo_lighting_new(out_lighting: *mut *mut IglooLightin
         let out = out_ptr(out_lighting, "out_lighting")?;
         let lighting = Box::new(IglooLighting {
             inner: Lighting::default(),
+            hair_forward: Vec3::ZERO,
         });
         // SAFETY: `out` was checked non-NULL and aligned; the caller promises it is writable.
         unsafe { out.write(Box::into_raw(lighting)) };
@@ -224,6 +227,45 @@ pub unsafe extern "C" fn igloo_lighting_set_constant(
         let l = unsafe { lighting_mut(lighting) }?;
         let c = color("radiance", radiance)?;
         set_environment(l, Environment::Constant(c))
+    })
+}
+
+/// Sets what the hair passes on forward, per colour channel, of the light it meets on its
+/// way to a surface (the ground, a head): `igloo_fiber_albedos`' `forward` for the hair's
+/// fiber. A surface point shaded with this lighting (`igloo_shade` without
+/// `IGLOO_STRAND_POINT`, and a cache's surface records) then receives through a face of
+/// visibility `V` the light times `V^(1 - forward)` instead of `V`: brighter, coloured shadows
+/// under light hair. Default {0, 0, 0}: the hair dims the light to surfaces as grey occluders.
+/// Strand points are not changed (a fiber's `multiple_scattering` is its own).
+///
+/// Returns `IGLOO_ERROR_NULL_POINTER` (`lighting`), `IGLOO_ERROR_INVALID_ARGUMENT` (a channel
+/// NaN or outside [0, 1]; the lighting is then unchanged), `IGLOO_ERROR_PANIC`. Not
+/// thread-safe: no other thread may use `lighting` during the call.
+///
+/// # Safety
+/// `lighting` must be NULL or a live lighting that no other thread is using.
+#[no_mangle]
+pub unsafe extern "C" fn igloo_lighting_set_hair_forward(
+    lighting: *mut IglooLighting,
+    forward: IglooVec3,
+) -> IglooStatus {
+    boundary(|| {
+        if lighting.is_null() {
+            return Err(Failure::null("lighting is NULL"));
+        }
+        if !lighting.is_aligned() {
+            return Err(Failure::invalid("lighting is not aligned"));
+        }
+        let f = color("forward", forward)?;
+        if f.max_element() > 1.0 {
+            return Err(Failure::invalid(format!(
+                "forward must be in [0, 1] in every channel, got {f}"
+            )));
+        }
+        // SAFETY: non-NULL and aligned; the caller promises a live lighting no other thread
+        // uses.
+        unsafe { (*lighting).hair_forward = f };
+        Ok(())
     })
 }
 
@@ -598,6 +640,7 @@ mod tests {
         let rgb: Vec<f32> = (0..w * h * 3).map(|i| (i % 11) as f32 * 0.1).collect();
         let mut l = IglooLighting {
             inner: Lighting::default(),
+            hair_forward: Vec3::ZERO,
         };
         let to_world = [0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0];
         // SAFETY: `l` is a live local; `rgb` and `to_world` hold the counts given.

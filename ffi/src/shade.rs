@@ -7,6 +7,7 @@ use crate::lighting::{unit, IglooLighting};
 use crate::options::{self, IglooVisibilityOptions};
 use crate::visibility::{shading_point, IglooVec3};
 use glam::Vec3;
+use igloo_core::shading::light_through_hair;
 use igloo_core::{face_directions_into, Fiber, KajiyaKay, Material, WorldFace};
 use std::cell::RefCell;
 use std::mem::size_of;
@@ -150,6 +151,55 @@ pub unsafe extern "C" fn igloo_material_default(kind: u32, out: *mut IglooMateri
     })
 }
 
+/// What hair of fiber `material` passes on of the light it meets, averaged over the light's
+/// directions, per colour channel: `*out_forward` the share scattered on forward (onto the far
+/// side of a fiber from the light), `*out_backward` the share scattered back; their sum is the
+/// fiber's albedo (about 1 without absorption). `forward` is what
+/// `igloo_lighting_set_hair_forward` takes for surfaces under this hair. Either output may be
+/// NULL; the others are written only on success.
+///
+/// Returns `IGLOO_ERROR_NULL_POINTER` (`material`), `IGLOO_ERROR_INVALID_ARGUMENT` (a material
+/// `igloo_shade` would refuse, or one not of kind `IGLOO_MATERIAL_FIBER`), `IGLOO_ERROR_PANIC`.
+/// Thread-safe.
+///
+/// # Safety
+/// `material` must be NULL or point to a readable `IglooMaterial` of its `size`; each output
+/// NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn igloo_fiber_albedos(
+    material: *const IglooMaterial,
+    out_forward: *mut IglooVec3,
+    out_backward: *mut IglooVec3,
+) -> IglooStatus {
+    boundary(|| {
+        // SAFETY: the caller's promise above.
+        let m = unsafe { read_material(material) }?;
+        let Material::Fiber(fiber) = to_core(&m)? else {
+            return Err(Failure::invalid(format!(
+                "material->kind is {}; albedos are a fiber's (IGLOO_MATERIAL_FIBER = 3)",
+                m.kind
+            )));
+        };
+        let (forward, backward) = fiber.mean_albedos();
+        // Both outputs checked before either is written.
+        let optional = |out: *mut IglooVec3, name| match out.is_null() {
+            true => Ok(None),
+            false => out_ptr(out, name).map(Some),
+        };
+        let outs = [
+            (optional(out_forward, "out_forward")?, forward),
+            (optional(out_backward, "out_backward")?, backward),
+        ];
+        for (out, v) in outs {
+            if let Some(out) = out {
+                // SAFETY: checked non-NULL and aligned; the caller promises it is writable.
+                unsafe { out.write(v.into()) };
+            }
+        }
+        Ok(())
+    })
+}
+
 fn check_kind(kind: u32) -> Result<(), Failure> {
     if !KINDS.contains(&kind) {
         return Err(Failure::invalid(format!(
@@ -288,6 +338,8 @@ impl Materials {
 struct Scratch {
     faces: Vec<WorldFace>,
     incident: Vec<Vec3>,
+    /// The caller's visibility, for `light_through_hair` to fold into `incident`.
+    passed: Vec<f32>,
     materials: Materials,
 }
 
@@ -379,7 +431,8 @@ pub unsafe extern "C" fn igloo_shade(
     boundary(|| {
         // SAFETY (these four, and `array` below): the caller's promises above.
         let layout = &unsafe { object(layout, "layout") }?.inner;
-        let lighting = &unsafe { object(lighting, "lighting") }?.inner;
+        let c_lighting = unsafe { object(lighting, "lighting") }?;
+        let (lighting, hair_forward) = (&c_lighting.inner, c_lighting.hair_forward);
         let out = out_ptr(out_radiance, "out_radiance")?;
         let query = unsafe { options::read(options) }?;
         let material = unsafe { read_material(material) }?;
@@ -410,6 +463,7 @@ pub unsafe extern "C" fn igloo_shade(
             let Scratch {
                 faces,
                 incident,
+                passed,
                 materials,
             } = s;
             face_directions_into(layout, p, &query.options, faces);
@@ -417,6 +471,12 @@ pub unsafe extern "C" fn igloo_shade(
             incident.resize(need, Vec3::ZERO);
             lighting.incident(layout, p, &query.options, incident)?;
             let material = materials.get(&material)?;
+            if hair_forward != Vec3::ZERO && !query.strand_point {
+                passed.clear();
+                passed.extend_from_slice(visibility);
+                light_through_hair(passed, incident, hair_forward);
+                return Ok(material.shade(p.axis, view, faces, passed, incident));
+            }
             Ok(material.shade(p.axis, view, faces, visibility, incident))
         })?;
         let radiance = finite_radiance(radiance)?;
@@ -489,6 +549,7 @@ mod tests {
         });
         let c_lighting = IglooLighting {
             inner: lighting.clone(),
+            hair_forward: Vec3::ZERO,
         };
         let (point, axis, view) = (
             Vec3::new(0.1, 0.2, 0.3),

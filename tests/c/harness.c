@@ -1866,6 +1866,52 @@ static void test_shade_errors(void) {
     igloo_lighting_free(l);
 }
 
+/* What hair passes on forward to surfaces: igloo_fiber_albedos gives a brown fiber's shares
+ * (more red than blue, less than all), igloo_lighting_set_hair_forward checks its value, and
+ * a surface point under half-covered faces then receives 0.5^(1 - forward) of the open sky's
+ * light instead of half; strand points are not changed. */
+static void test_hair_forward(void) {
+    IglooLighting *one = constant_lighting(1.0f), *lit = constant_lighting(1.0f);
+    IglooMaterial brown = material(IGLOO_MATERIAL_FIBER), lam = material(IGLOO_MATERIAL_LAMBERT);
+    IglooVisibilityOptions so = strand_options();
+    IglooVec3 forward = vec3(NAN, NAN, NAN), backward = vec3(NAN, NAN, NAN), out;
+    float full, half;
+    brown.color = vec3(0.3f, 0.15f, 0.05f);
+    EXPECT(igloo_fiber_albedos(&brown, &forward, &backward), IGLOO_OK);
+    CHECK(forward.x > forward.z && forward.z > 0.0f && forward.x + backward.x < 1.0f);
+    CHECK(backward.x > 0.0f && backward.z > 0.0f);
+    EXPECT(igloo_fiber_albedos(&brown, NULL, NULL), IGLOO_OK);
+    EXPECT(igloo_fiber_albedos(NULL, &forward, NULL), IGLOO_ERROR_NULL_POINTER);
+    out = vec3(7, 7, 7);
+    EXPECT(igloo_fiber_albedos(&lam, &out, NULL), IGLOO_ERROR_INVALID_ARGUMENT);
+    CHECK(out.x == 7.0f && strstr(igloo_last_error_message(), "kind") != NULL);
+
+    EXPECT(igloo_lighting_set_hair_forward(NULL, forward), IGLOO_ERROR_NULL_POINTER);
+    EXPECT(igloo_lighting_set_hair_forward(lit, vec3(1.5f, 0, 0)), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_lighting_set_hair_forward(lit, vec3(NAN, 0, 0)), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_lighting_set_hair_forward(lit, vec3(-0.1f, 0, 0)), IGLOO_ERROR_INVALID_ARGUMENT);
+    EXPECT(igloo_lighting_set_hair_forward(lit, forward), IGLOO_OK);
+
+    full = shade_simple(layout64, one, IGLOO_MATERIAL_LAMBERT, 0, all_visible);
+    CHECK(close_to(shade_simple(layout64, lit, IGLOO_MATERIAL_LAMBERT, 0, all_visible), full,
+                   1e-6));
+    CHECK(close_to(shade_simple(layout64, one, IGLOO_MATERIAL_LAMBERT, 0, half_visible),
+                   0.5 * full, 1e-6));
+    half = shade_simple(layout64, lit, IGLOO_MATERIAL_LAMBERT, 0, half_visible);
+    CHECK(close_to(half, pow(0.5, 1.0 - forward.x) * full, 1e-4));
+    /* Strand points: the same with and without. */
+    EXPECT(igloo_shade(layout64, one, vec3(0, 0, 0), vec3(1, 0, 0), &so, half_visible,
+                       2 * igloo_layout_face_count(layout64), &brown, vec3(0, 1, 0), &out),
+           IGLOO_OK);
+    full = out.x;
+    EXPECT(igloo_shade(layout64, lit, vec3(0, 0, 0), vec3(1, 0, 0), &so, half_visible,
+                       2 * igloo_layout_face_count(layout64), &brown, vec3(0, 1, 0), &out),
+           IGLOO_OK);
+    CHECK(out.x == full);
+    igloo_lighting_free(one);
+    igloo_lighting_free(lit);
+}
+
 /* The point form factor of an a x b rectangle in a parallel plane at distance c, with the
  * point below one corner: (1/pi) times the cosine-weighted solid angle. */
 static double corner_form_factor(double a, double b, double c) {
@@ -2505,6 +2551,7 @@ int main(void) {
     test_lighting_errors();
     test_shade_errors();
     test_shade_values();
+    test_hair_forward();
     test_shade_threads();
     test_cache();
     igloo_scene_free(tuft_scene);

@@ -555,7 +555,7 @@ impl Renderer {
             let sum: Vec3 = shading.seg_colors.iter().sum();
             let mean = sum / shading.seg_colors.len() as f32;
             let fiber = if shading.seg_colors.iter().all(|&c| c == setup::HAIR_COLOR) {
-                Fiber::from_melanin(1.3, 0.0)
+                Fiber::from_melanin(setup::HAIR_EUMELANIN, 0.0)
             } else {
                 Fiber::from_color(mean)
             };
@@ -626,7 +626,7 @@ impl Renderer {
             )
         } else {
             let mut fiber = if color == setup::HAIR_COLOR {
-                Fiber::from_melanin(1.3, 0.0).expect("valid constants")
+                Fiber::from_melanin(setup::HAIR_EUMELANIN, 0.0).expect("valid constants")
             } else {
                 Fiber::from_color(color).expect("colour is finite")
             };

@@ -273,8 +273,15 @@ pub struct ShadingData {
     pub seg_colors: Vec<Vec3>,
 }
 
-/// The default hair colour where a file authors none: a light brown.
+/// The default hair colour where a file authors none: a light brown. Hair of this colour is
+/// shaded as a fiber of [`HAIR_EUMELANIN`].
 pub const HAIR_COLOR: Vec3 = Vec3::new(0.55, 0.38, 0.22);
+
+/// The pigment of the default hair (pbrt-v4's eumelanin concentration; about 0.3 is blond,
+/// 1.3 dark brown, 8 black): a medium brown. At 1.3 the built-in ball reads dark grey-brown
+/// under the white area light, where little of the light passed from fiber to fiber reaches
+/// the eye.
+pub const HAIR_EUMELANIN: f32 = 0.8;
 
 impl ShadingData {
     /// Gather them from a description, in the order of `desc.triangles()` and

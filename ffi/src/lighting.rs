@@ -102,6 +102,17 @@ pub unsafe extern "C" fn igloo_lighting_light_count(lighting: *const IglooLighti
 /// # Safety
 /// `lighting` must be NULL or a live lighting that no other thread is using.
 unsafe fn lighting_mut<'a>(lighting: *mut IglooLighting) -> Result<&'a mut Lighting, Failure> {
+    // SAFETY: the caller's promise, passed on.
+    Ok(&mut unsafe { c_lighting_mut(lighting) }?.inner)
+}
+
+/// The C lighting itself, as [`lighting_mut`] checks it.
+///
+/// # Safety
+/// As [`lighting_mut`].
+unsafe fn c_lighting_mut<'a>(
+    lighting: *mut IglooLighting,
+) -> Result<&'a mut IglooLighting, Failure> {
     if lighting.is_null() {
         return Err(Failure::null("lighting is NULL"));
     }
@@ -109,7 +120,7 @@ unsafe fn lighting_mut<'a>(lighting: *mut IglooLighting) -> Result<&'a mut Light
         return Err(Failure::invalid("lighting is not aligned"));
     }
     // SAFETY: non-NULL and aligned; the caller promises a live lighting no other thread uses.
-    Ok(unsafe { &mut (*lighting).inner })
+    Ok(unsafe { &mut *lighting })
 }
 
 /// A position or extent: finite and at most `MAX_COORDINATE` in magnitude in each coordinate.
@@ -250,21 +261,15 @@ pub unsafe extern "C" fn igloo_lighting_set_hair_forward(
     forward: IglooVec3,
 ) -> IglooStatus {
     boundary(|| {
-        if lighting.is_null() {
-            return Err(Failure::null("lighting is NULL"));
-        }
-        if !lighting.is_aligned() {
-            return Err(Failure::invalid("lighting is not aligned"));
-        }
+        // SAFETY: the caller's promise above.
+        let l = unsafe { c_lighting_mut(lighting) }?;
         let f = color("forward", forward)?;
         if f.max_element() > 1.0 {
             return Err(Failure::invalid(format!(
                 "forward must be in [0, 1] in every channel, got {f}"
             )));
         }
-        // SAFETY: non-NULL and aligned; the caller promises a live lighting no other thread
-        // uses.
-        unsafe { (*lighting).hair_forward = f };
+        l.hair_forward = f;
         Ok(())
     })
 }

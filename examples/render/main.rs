@@ -137,6 +137,14 @@ const GROUPS: &[Group] = &[
                 "strand opacity from 0 to 1 where the scene gives none",
             )
             .default_is("the scene's; the built-in ball's 0.35"),
+            Flag::new(
+                "--hair-melanin",
+                "E[,P]",
+                "the fiber's pigment where the scene gives the hair no colour: eumelanin and \
+                 pheomelanin concentrations, 0 to 50 (pbrt-v4's; eumelanin 0.3 is blond, 1.3 \
+                 dark brown, 8 black; pheomelanin reddens)",
+            )
+            .default("0.5,0"),
         ],
     },
     Group {
@@ -276,6 +284,7 @@ struct Args {
     cache_memory: u32,
     lighting: LightingChoice,
     hair_opacity: Option<f32>,
+    hair_melanin: (f32, f32),
     kajiya_kay: bool,
     multiple_scattering: bool,
     estimator: Estimator,
@@ -304,6 +313,7 @@ impl Default for Args {
             cache_memory: 1024,
             lighting: LightingChoice::Ao,
             hair_opacity: None,
+            hair_melanin: (setup::HAIR_EUMELANIN, 0.0),
             kajiya_kay: false,
             multiple_scattering: true,
             estimator: Estimator::Igloo,
@@ -318,6 +328,19 @@ impl Default for Args {
             threads: None,
             outs: Vec::new(),
         }
+    }
+}
+
+/// `--hair-melanin`: `E` or `E,P`, each from 0 to 50.
+fn melanin(flag: &str, value: &str) -> Result<(f32, f32), Error> {
+    let concentration = |v: &str| {
+        args::number(flag, v, 0.0, 50.0)
+            .map_err(|_| args::bad_value(flag, "E or E,P, each from 0 to 50", value))
+    };
+    match args::list(value, concentration)?[..] {
+        [e] => Ok((e, 0.0)),
+        [e, p] => Ok((e, p)),
+        _ => Err(args::bad_value(flag, "E or E,P, each from 0 to 50", value)),
     }
 }
 
@@ -355,6 +378,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             }
             "--lighting" => a.lighting = LightingChoice::parse(flag, v)?,
             "--hair-opacity" => a.hair_opacity = Some(args::number(flag, v, 0.0, 1.0)?),
+            "--hair-melanin" => a.hair_melanin = melanin(flag, v)?,
             "--multiple-scattering" => a.multiple_scattering = args::on_off(flag, v)?,
             "--hair-model" => {
                 a.kajiya_kay = args::one_of(
@@ -471,6 +495,8 @@ struct Renderer {
     background: bool,
     kajiya_kay: bool,
     multiple_scattering: bool,
+    /// The fiber's eumelanin and pheomelanin where the scene gives the hair no colour.
+    hair_melanin: (f32, f32),
     /// What the hair's fibers pass on forward to the surfaces under them, with
     /// `multiple_scattering` ([`Fiber::mean_albedos`]); none under AO or Kajiya-Kay hair.
     hair_forward: Option<Vec3>,
@@ -555,7 +581,7 @@ impl Renderer {
             let sum: Vec3 = shading.seg_colors.iter().sum();
             let mean = sum / shading.seg_colors.len() as f32;
             let fiber = if shading.seg_colors.iter().all(|&c| c == setup::HAIR_COLOR) {
-                Fiber::from_melanin(setup::HAIR_EUMELANIN, 0.0)
+                Fiber::from_melanin(args.hair_melanin.0, args.hair_melanin.1)
             } else {
                 Fiber::from_color(mean)
             };
@@ -581,6 +607,7 @@ impl Renderer {
             background: matches!(args.lighting, LightingChoice::Env(_)),
             kajiya_kay: args.kajiya_kay,
             multiple_scattering: args.multiple_scattering,
+            hair_melanin: args.hair_melanin,
             hair_forward,
             #[cfg(feature = "embree")]
             embree,
@@ -626,7 +653,8 @@ impl Renderer {
             )
         } else {
             let mut fiber = if color == setup::HAIR_COLOR {
-                Fiber::from_melanin(setup::HAIR_EUMELANIN, 0.0).expect("valid constants")
+                let (eumelanin, pheomelanin) = self.hair_melanin;
+                Fiber::from_melanin(eumelanin, pheomelanin).expect("checked by parse_args")
             } else {
                 Fiber::from_color(color).expect("colour is finite")
             };
@@ -1151,6 +1179,16 @@ mod tests {
             };
             assert_eq!(a.faces, faces, "--quality {q}");
         }
+        for (m, melanin) in [
+            ("0.3", (0.3, 0.0)),
+            ("1.3, 0.4", (1.3, 0.4)),
+            ("0,0", (0.0, 0.0)),
+        ] {
+            let Ok(Command::Run(a)) = parse(&["--hair-melanin", m]) else {
+                panic!("--hair-melanin {m} must parse")
+            };
+            assert_eq!(a.hair_melanin, melanin, "--hair-melanin {m}");
+        }
         let Ok(Command::Run(a)) = parse(&[
             "--width=96",
             "--height",
@@ -1291,6 +1329,10 @@ mod tests {
             &["--lighting", "moon"],
             &["--lighting", "env="],
             &["--hair-opacity", "1.5"],
+            &["--hair-melanin", "1,2,3"],
+            &["--hair-melanin", "brown"],
+            &["--hair-melanin", "0.5,-1"],
+            &["--hair-melanin", "51"],
             &["--hair-model", "fur"],
             &["--estimator", "mitsuba"],
             &["--rays", "0"],

@@ -258,18 +258,30 @@ mod tests {
     /// the built-in hair, under the sky, seen from the camera: their radiance path-traced
     /// through the hair (8 bounces between fibers, surfaces black, so that only the light
     /// between fibers is counted, which is what igloo's approximation stands for), against
-    /// igloo's with and without it, for the render host's default hair (eumelanin 0.8).
-    /// Measured, 97 points at 1,024 paths each: with the light between fibers the mean differs
-    /// from the paths' by +6.8% (red), +3.6% (green) and +1.4% (blue), without it by -12.5%,
-    /// -8.6% and -4.3%. The ground under the hair, 48 points, with the light the fibers pass
-    /// on to it: +2.1%, +1.7%, +1.2%; as grey occluders: -9.7%, -6.2%, -2.5%.
+    /// igloo's with and without it, for the render host's default hair (eumelanin 0.5) and a
+    /// dark brown one (1.3). Measured, 97 points at 1,024 paths each, red / green / blue: with
+    /// the light between fibers the mean differs from the paths' by +10.9%, +6.5%, +2.7%
+    /// (0.5) and +3.7%, +1.7%, +1.1% (1.3), without it by -15.8%, -12.2%, -7.1% and -8.8%,
+    /// -5.3%, -2.6%. The ground under the hair, 48 points, with the light the fibers pass on
+    /// to it: +2.4%, +2.1%, +1.5% and +1.7%, +1.3%, +1.1%; as grey occluders: -13.1%, -9.5%,
+    /// -4.9% and -6.3%, -3.3%, -1.2%. Lighter hair passes more light between fibers, and
+    /// igloo's overshoots more there: at 0.5 the forward part alone is +4.4% in red, the
+    /// backward lobe adds the rest.
     #[test]
     fn multiple_scattering_matches_paths_between_fibers() {
         let _pools = crate::tests::THREAD_POOLS
             .lock()
             .unwrap_or_else(|e| e.into_inner());
+        // (eumelanin, bound on the strand points' error with the light between fibers)
+        for (eumelanin, bound) in [(setup::HAIR_EUMELANIN, 0.12), (1.3, 0.08)] {
+            multiple_scattering_matches_paths_for(eumelanin, bound);
+        }
+    }
+
+    fn multiple_scattering_matches_paths_for(eumelanin: f32, bound: f32) {
         let args = Args {
             lighting: LightingChoice::Sky,
+            hair_melanin: (eumelanin, 0.0),
             ..Args::default()
         };
         let desc = SceneChoice::Builtin.load(None).unwrap();
@@ -318,14 +330,15 @@ mod tests {
         }
         let (with, without) = (with / paths - 1.0, without / paths - 1.0);
         eprintln!(
-            "{points} points: paths {}, igloo {with} / {without} (relative)",
+            "eumelanin {eumelanin}, {points} points: paths {}, igloo {with} / {without} \
+             (relative)",
             paths / points as f32
         );
         assert!(
-            with.abs().max_element() < 0.08,
+            with.abs().max_element() < bound,
             "with multiple scattering: {with}"
         );
-        assert!(without.x < -0.1, "without: {without}");
+        assert!(without.x < -0.06, "without: {without}");
 
         // The ground under the hair (y = -1.9) receives the light the fibers pass on forward.
         let grey = Renderer::new(
@@ -353,8 +366,8 @@ mod tests {
             without += grey.shade(point, wo, &ground, &mut st).unwrap();
         }
         let (with, without) = (with / paths - 1.0, without / paths - 1.0);
-        eprintln!("ground: igloo {with} / {without} (relative)");
+        eprintln!("eumelanin {eumelanin}, ground: igloo {with} / {without} (relative)");
         assert!(with.abs().max_element() < 0.04, "ground, with: {with}");
-        assert!(without.x < -0.06, "ground, without: {without}");
+        assert!(without.x < -0.04, "ground, without: {without}");
     }
 }

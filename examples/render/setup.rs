@@ -89,7 +89,10 @@ pub fn lighting(
         },
         LightingChoice::Area => Lighting {
             area: vec![rect_facing(
-                c + r * Vec3::new(1.2, 2.5, 1.8),
+                // Above the subject and a little behind it: the fringe is lit from behind,
+                // where a fiber passes most of its colour on (its forward lobe), as a key and
+                // rim light in one.
+                c + r * Vec3::new(1.5, 3.0, -0.5),
                 c,
                 1.5 * r,
                 Vec3::splat(pi),
@@ -274,14 +277,14 @@ pub struct ShadingData {
 }
 
 /// The default hair colour where a file authors none: a light brown. Hair of this colour is
-/// shaded as a fiber of [`HAIR_EUMELANIN`].
+/// shaded as a fiber of the pigment `--hair-melanin` gives, [`HAIR_EUMELANIN`] by default.
 pub const HAIR_COLOR: Vec3 = Vec3::new(0.55, 0.38, 0.22);
 
 /// The pigment of the default hair (pbrt-v4's eumelanin concentration; about 0.3 is blond,
-/// 1.3 dark brown, 8 black): a medium brown. At 1.3 the built-in ball reads dark grey-brown
-/// under the white area light, where little of the light passed from fiber to fiber reaches
-/// the eye.
-pub const HAIR_EUMELANIN: f32 = 0.8;
+/// 1.3 dark brown, 8 black): a light brown. Its colour is in the light a fiber passes on
+/// forward and in the light passed from fiber to fiber; what it reflects straight back is
+/// nearly white, so darker hair reads grey where it is lit from the front.
+pub const HAIR_EUMELANIN: f32 = 0.5;
 
 impl ShadingData {
     /// Gather them from a description, in the order of `desc.triangles()` and

@@ -321,7 +321,7 @@ typedef struct IglooScene IglooScene;
  */
 typedef struct IglooCacheOptions {
   /**
-   * At most this many bins per ring of faces in a strand record (1 or more; default 4):
+   * At most this many bins per ring of faces in a strand record (1 or more; default 8):
    * what a strand sample's material is evaluated over, each bin as one direction. A
    * record's rings lie about the tangent of its own strand point, not the sample's, so
    * every lobe wants more than 1.
@@ -330,7 +330,9 @@ typedef struct IglooCacheOptions {
   /**
    * Halvings of the spacing a surface sample may refine to (0 to 8; default 2): where the
    * three records around it differ by more than `contrast`, it reads a lattice of half the
-   * spacing, and so on. Strand records are not refined.
+   * spacing, and so on. A strand sample refines likewise only in its strand's last
+   * interval, before the tip, where the two records around it differ by more than
+   * `contrast`.
    */
   uint32_t refine;
   /**

@@ -8,7 +8,8 @@
 //! - **On strands** records lie along each whole strand, `k + 1` of them evenly spaced by arc
 //!   length from root to tip with `k = ⌈length / spacing⌉`, each on the segment it falls on and
 //!   with that segment's tangent; a sample reads one of the two it lies between, picked with
-//!   its weight by a hash of the sample, so that over a pixel's samples the two blend. With
+//!   its weight by a hash of the sample, so that over a pixel's samples the two blend (before
+//!   the tip, where the two differ, from records of a finer spacing). With
 //!   [`CacheOptions::strand_contrast`] above 0 strand records lie first on a world-space lattice
 //!   shared by all strands: a record at a vertex is the answer at the strand point nearest it,
 //!   and a sample reads one corner of its lattice cell, picked by the corner's trilinear
@@ -60,8 +61,10 @@ pub struct CacheOptions {
     /// ones in azimuth, into bins of equal count (the faces themselves where the ring has no
     /// more). Bins are what a strand sample's material is evaluated over, each as one
     /// direction; a sample's tangent is in general not its record's, so the bins should be
-    /// small enough for the material's lobes (4 a ring at 256 faces gave the error of every
-    /// face under an area light).
+    /// small enough for the material's lobes. At 256 faces, under an area light behind the
+    /// hair (the fiber's narrow forward lobe), 4 a ring came out 1.3 to 1.7 times the
+    /// per-sample query's image error, 8 (the default) 1.1 to 1.2 times, 16 1.0 times with
+    /// 1.5 times the memory of 8; a light in front was as good at 4.
     pub azimuth_bins: u32,
     /// The memory the records may take, in bytes; past it records are computed and not kept.
     pub max_bytes: usize,
@@ -69,8 +72,9 @@ pub struct CacheOptions {
     /// the brightest (sharp shadows: a sun's through the hair, contact shadows), the sample
     /// reads a lattice of half the spacing instead, down to `refine` halvings (at most
     /// [`MAX_REFINE`]). Surface records are cheap (a ground point's query costs a fraction of a
-    /// strand point's, and a record 36 bytes); strand samples read one record each and are
-    /// not refined.
+    /// strand point's, and a record 36 bytes). A strand sample refines in the same way only in
+    /// its strand's last interval, before the tip, where the light changes fastest along the
+    /// strand (elsewhere refining cost up to twice the time for a fifth less error).
     pub contrast: f32,
     /// See `contrast`; 0 never refines.
     pub refine: u32,
@@ -103,7 +107,7 @@ pub struct CacheOptions {
 impl Default for CacheOptions {
     fn default() -> Self {
         CacheOptions {
-            azimuth_bins: 4,
+            azimuth_bins: 8,
             max_bytes: 1 << 30,
             contrast: 0.2,
             refine: 2,
@@ -556,11 +560,15 @@ impl Cache {
 
     /// The record along a strand sample's own strand: records `k + 1` evenly spaced by arc
     /// length from root to tip, `k = ⌈length / spacing⌉`, the sample reading one of the two it
-    /// lies between, picked by `xi` with the nearer's weight.
+    /// lies between, picked by `xi` with the nearer's weight. In the last interval, before
+    /// the tip, where those two differ by more than [`CacheOptions::contrast`], it reads the
+    /// records of half the spacing instead, down to [`CacheOptions::refine`] halvings: a
+    /// strand's light changes fastest along it where it leaves the hair, and from the two
+    /// records around it alone a sample there comes out too bright.
     fn along(
         &self,
         sample: &StrandSample,
-        level: i32,
+        top: i32,
         xi: f32,
         scratch: &mut CacheScratch,
     ) -> Result<Record, Error> {
@@ -568,23 +576,40 @@ impl Cache {
         let (range, length) = self.strands.strand_of(i);
         let (strand, s) = self.strands.segments[i];
         let a = self.strands.arc[i] + sample.u.clamp(0.0, 1.0) * (s.p1 - s.p0).length();
-        let k = steps(length, (level as f32).exp2());
-        let x = if length > 0.0 {
-            a / length * k as f32
-        } else {
-            0.0
-        };
-        let step = (x.floor() as u32).min(k - 1);
-        let step = step + u32::from(xi < x - step as f32);
-        let key = Key::Along {
-            strand,
-            level: level as i8,
-            step,
-        };
-        self.record(key, scratch, |_| {
-            self.strands
-                .point_at(range, length * (step as f32 / k as f32))
-        })
+        let mut level = top;
+        loop {
+            let k = steps(length, (level as f32).exp2());
+            let x = if length > 0.0 {
+                a / length * k as f32
+            } else {
+                0.0
+            };
+            let step = (x.floor() as u32).min(k - 1);
+            let record = |step: u32, scratch: &mut CacheScratch| {
+                let key = Key::Along {
+                    strand,
+                    level: level as i8,
+                    step,
+                };
+                self.record(key, scratch, |_| {
+                    self.strands
+                        .point_at(range.clone(), length * (step as f32 / k as f32))
+                })
+            };
+            let far = xi < x - step as f32;
+            if step + 1 < k || level <= top - self.config.refine as i32 {
+                return record(step + u32::from(far), scratch);
+            }
+            let (near, tip) = (record(step, scratch)?, record(step + 1, scratch)?);
+            let total = |r: &Record| match r {
+                Record::Strand { total, .. } => *total,
+                Record::Surface(_) => unreachable!("strand keys hold strand records"),
+            };
+            if !contrasting(&[total(&near), total(&tip)], self.config.contrast) {
+                return Ok(if far { tip } else { near });
+            }
+            level -= 1;
+        }
     }
 
     /// The point of the strand record at lattice vertex `v`: the nearest to it on any strand

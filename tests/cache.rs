@@ -546,6 +546,91 @@ fn dense_hair_reads_its_own_strand() {
 }
 
 #[test]
+fn samples_before_a_tip_read_finer_records() {
+    // A bundle of strands of opacity 0.5 that all end at one height, under a white sky: near
+    // the tips the light rises steeply (the open sky below the bundle), faster than linearly,
+    // so that from the two records around it a sample there comes out too bright. Refined
+    // where the two differ (the default) it comes out near the per-sample query.
+    let base = setup();
+    let mut points = Vec::new();
+    let mut counts = Vec::new();
+    for i in 0..16 {
+        for j in 0..16 {
+            let x = (i as f32 - 7.5) * 0.02;
+            let z = (j as f32 - 7.5) * 0.02;
+            for k in 0..9 {
+                points.push(Vec3::new(x, 0.8 - k as f32 * 0.1, z));
+            }
+            counts.push(9);
+        }
+    }
+    let strands = igloo::Strands {
+        widths: vec![0.012; points.len()],
+        opacities: vec![0.5; counts.len()],
+        points,
+        counts,
+    };
+    let segments: Vec<_> = strands.segments().collect();
+    let s = Setup {
+        scene: Arc::new(Scene::new(strands, Vec::new()).unwrap()),
+        strands: segments,
+        triangles: Vec::new(),
+        lighting: Lighting::ambient(),
+        ..base
+    };
+    let wo = Vec3::new(0.0, 0.3, 1.0).normalize();
+    let difference = |refine: u32| {
+        let cache = cache(
+            &s,
+            CacheOptions {
+                refine,
+                ..Default::default()
+            },
+        );
+        let mut scratch = CacheScratch::default();
+        let (mut signed, mut abs, mut n) = (0.0, 0.0, 0);
+        // Samples along each strand's last segment (its last record interval).
+        for (i, (strand, seg)) in s.strands.iter().enumerate() {
+            if (i + 1) % 8 != 0 {
+                continue;
+            }
+            for k in 0..8 {
+                let u = (k as f32 + 0.5) / 8.0;
+                let point = ShadingPoint::strand(
+                    seg.p0 + (seg.p1 - seg.p0) * u,
+                    Vec3::NEG_Y,
+                    Some(*strand),
+                );
+                let want = per_sample(&s, point, &kajiya_kay(), wo).element_sum() / 3.0;
+                let sample = StrandSample {
+                    segment: i as u32,
+                    u,
+                    spacing: 0.1,
+                };
+                let got = cache
+                    .shade_strand(&sample, &kajiya_kay(), wo, &mut scratch)
+                    .unwrap()
+                    .element_sum()
+                    / 3.0;
+                signed += got - want;
+                abs += (got - want).abs();
+                n += 1;
+            }
+        }
+        (signed / n as f32, abs / n as f32)
+    };
+    let (coarse, refined) = (difference(0), difference(CacheOptions::default().refine));
+    eprintln!(
+        "before the tips, mean and mean abs difference: refine 0 {coarse:?}, default {refined:?}"
+    );
+    assert!(coarse.0 > 0.0, "unrefined: {coarse:?}");
+    assert!(
+        refined.1 < 0.6 * coarse.1,
+        "refine 0 {coarse:?}, default {refined:?}"
+    );
+}
+
+#[test]
 fn bad_samples_are_errors() {
     let s = setup();
     let cache = cache(&s, CacheOptions::default());

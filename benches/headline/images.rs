@@ -16,6 +16,9 @@ const REFERENCE_RAYS: u32 = 256;
 /// The Embree estimator's ladder, rays per sample.
 const LADDER: [u32; 3] = [4, 16, 64];
 
+/// The render host's switch for the light between fibers.
+const ONCE: &str = "--multiple-scattering";
+
 /// A scene and lighting, as render-host arguments.
 pub struct Case {
     pub name: String,
@@ -23,7 +26,9 @@ pub struct Case {
 }
 
 /// The cases that can run here: the built-in ball under AO, the area light and an HDR map,
-/// the curly ball under the area light, straight.hair over a ground under AO.
+/// the curly ball under the area light, straight.hair over a ground under AO. Lit cases
+/// render the fiber scattering once (`--multiple-scattering off`), as the Embree estimator
+/// does, so that the errors compare visibility and lighting, not the light between fibers.
 pub fn cases(straight: Option<PathBuf>, environment: Option<PathBuf>) -> Vec<Case> {
     let case = |name: &str, args: &[&str]| Case {
         name: name.to_string(),
@@ -31,17 +36,20 @@ pub fn cases(straight: Option<PathBuf>, environment: Option<PathBuf>) -> Vec<Cas
     };
     let mut cases = vec![
         case("built-in ball, AO", &["--lighting", "ao"]),
-        case("built-in ball, area light", &["--lighting", "area"]),
+        case(
+            "built-in ball, area light",
+            &["--lighting", "area", ONCE, "off"],
+        ),
         case(
             "curly ball, area light",
-            &["--scene", "curly", "--lighting", "area"],
+            &["--scene", "curly", "--lighting", "area", ONCE, "off"],
         ),
     ];
     if let Some(env) = environment {
         let arg = format!("env={}", env.display());
         cases.push(case(
             "built-in ball, StinsonBeach.hdr",
-            &["--lighting", &arg],
+            &["--lighting", &arg, ONCE, "off"],
         ));
     }
     if let Some(hair) = straight {

@@ -2313,7 +2313,7 @@ static void test_cache(void) {
     /* Defaults, and NULL. */
     memset(&co, 0xCD, sizeof co);
     igloo_cache_options_default(&co);
-    CHECK(co.azimuth_bins == 4 && co.max_bytes == (uint64_t)1 << 30 && co.refine == 2 &&
+    CHECK(co.azimuth_bins == 8 && co.max_bytes == (uint64_t)1 << 30 && co.refine == 2 &&
           co.contrast == 0.2f && co.strand_contrast == 0.0f);
     igloo_cache_options_default(NULL);
     igloo_cache_free(NULL);

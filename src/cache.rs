@@ -18,8 +18,8 @@
 //!   each would not be (fur, sparse hair at a few pixels a strand); at the surface of dense
 //!   hair it is wrong (see the option). A record keeps, per bin of azimuthally adjacent faces
 //!   of one ring (at most [`CacheOptions::azimuth_bins`] a ring), the mean of `V · L` over the
-//!   bin, or with [`CacheOptions::keep_visibility`] (for a fiber's light between fibers) the
-//!   light arriving where nothing blocks it and the bin's means of `V` and `√V` apart; what
+//!   bin, and with [`CacheOptions::keep_visibility`] (for a fiber's light between fibers) the
+//!   means of `V` and `√V` over each two adjacent bins of a ring; what
 //!   depends on the eye and on the sample's own tangent (the fiber or Kajiya-Kay lobe) is
 //!   evaluated per sample over the bins, as directions, instead of over the faces.
 //! - **On a triangle** records lie on a barycentric lattice of the given spacing; a sample
@@ -94,10 +94,13 @@ pub struct CacheOptions {
     /// the hair dims the light to surfaces as grey occluders. Strand records are not
     /// changed: a fiber's light between fibers is its own.
     pub hair_forward: Vec3,
-    /// Strand records keep each bin's visibility apart from its light (its mean `V` and mean
-    /// `√V`), which a fiber's light between fibers needs ([`crate::Fiber::multiple_scattering`]):
-    /// three values a bin instead of one under white light, five instead of three under
-    /// coloured light. Off, records keep `V · L` alone and every strand sample is shaded as if
+    /// Strand records keep the visibility apart from the light (the mean `V` and mean `√V`
+    /// over each two adjacent bins of a ring), which a fiber's light between fibers needs
+    /// ([`crate::Fiber::multiple_scattering`]): about two values a bin instead of one under
+    /// white light, four instead of three under coloured light. A bin's light scattered once
+    /// stays its own `V · L`; its light passed between fibers takes its pair's `V` (a pair
+    /// per bin instead gave the same error under the area light and the sky for a third more
+    /// memory). Off, records keep `V · L` alone and every strand sample is shaded as if
     /// it scattered the light once (a fiber then receives only the light that passes the
     /// hair). On by default; turn it off when no strand material needs it (Kajiya-Kay hair,
     /// ambient occlusion).
@@ -193,11 +196,11 @@ enum Record {
         /// records.
         total: f32,
         /// Per bin, hemisphere 0's bins then hemisphere 1's, over `scale`, RGB or one value a
-        /// bin where every bin is grey (white light): the mean `V · L`, or with
-        /// [`CacheOptions::keep_visibility`] the light arriving where nothing blocks it (the
-        /// mean of `L` weighted by `V`) followed by each bin's mean `V` and then its mean `√V`
-        /// (the spread of `V` in the bin). In half precision (11 significant bits: a relative
-        /// rounding of 2^-11, below the igloo's own error).
+        /// bin where every bin is grey (white light): the mean `V · L`; then with
+        /// [`CacheOptions::keep_visibility`] per pair of bins ([`Bin::pair`], hemisphere 0's
+        /// then 1's) the mean `V`, and then the mean `√V` (the spread of `V` in the pair). In
+        /// half precision (11 significant bits: a relative rounding of 2^-11, below the
+        /// igloo's own error).
         halves: Arc<[f16]>,
     },
     /// Vector irradiance per colour channel.
@@ -224,6 +227,9 @@ struct Bin {
     vector_integral: Vec3,
     sine_integral: f32,
     ring: u32,
+    /// The pair of adjacent bins of its ring it shares its visibility with, numbered over
+    /// the hemisphere ([`CacheOptions::keep_visibility`]).
+    pair: u32,
 }
 
 /// Per-thread scratch of a [`Cache`]'s lookups.
@@ -321,6 +327,8 @@ pub struct Cache {
     /// A strand record's bins in the local frame, and the bin of each face of a hemisphere.
     bins: Vec<Bin>,
     face_bin: Vec<u32>,
+    /// The solid angle of each pair of bins of a hemisphere (see [`Bin::pair`]).
+    pairs: Vec<f32>,
     shards: Vec<RwLock<HashMap<Key, Record>>>,
     records: AtomicUsize,
     bytes: AtomicUsize,
@@ -363,6 +371,13 @@ impl Cache {
         }
         lighting.validate()?;
         let (bins, face_bin) = bins(&layout, config.azimuth_bins);
+        let mut pairs = Vec::new();
+        for b in &bins {
+            if pairs.len() <= b.pair as usize {
+                pairs.push(0.0);
+            }
+            pairs[b.pair as usize] += b.solid_angle;
+        }
         Ok(Cache {
             strands: StrandIndex::new(&scene),
             scene,
@@ -372,6 +387,7 @@ impl Cache {
             config,
             bins,
             face_bin,
+            pairs,
             shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
             records: AtomicUsize::new(0),
             bytes: AtomicUsize::new(0),
@@ -528,7 +544,7 @@ impl Cache {
         }
         let n = scratch.bins.len();
         let apart = if self.config.keep_visibility {
-            2 * n
+            4 * self.pairs.len()
         } else {
             0
         };
@@ -547,10 +563,16 @@ impl Cache {
         scratch.bin_visibility.clear();
         scratch.bin_root.clear();
         if self.config.keep_visibility {
-            scratch
-                .bin_visibility
-                .extend(vis.iter().map(|v| v.to_f32()));
-            scratch.bin_root.extend(root.iter().map(|v| v.to_f32()));
+            // Each bin takes its pair's visibility, and the light where nothing blocks it as
+            // its own `V · L` over the pair's `V`: its light scattered once stays exact.
+            let pairs = self.pairs.len();
+            for (i, l) in scratch.radiance.iter_mut().enumerate() {
+                let p = (i / per as usize) * pairs + self.bins[i % per as usize].pair as usize;
+                let v = vis[p].to_f32();
+                *l = if v > 0.0 { *l / v } else { Vec3::ZERO };
+                scratch.bin_visibility.push(v);
+                scratch.bin_root.push(root[p].to_f32());
+            }
         } else {
             scratch.bin_visibility.resize(n, 1.0);
             scratch.bin_root.resize(n, 1.0);
@@ -786,24 +808,24 @@ impl Cache {
                 b.2 += v.max(0.0).sqrt() * face.solid_angle;
             }
             let total = bins.iter().map(|b| b.0.element_sum()).sum();
-            // Per bin the light where it is not blocked, `Σ V L ω / Σ V ω`, and the means of
-            // `V` and of `√V`.
-            let mut light = Vec::with_capacity(bins.len());
-            let mut vis = Vec::with_capacity(2 * bins.len());
-            let keep = self.config.keep_visibility;
-            for (i, &(vl, v, _)) in bins.iter().enumerate() {
-                light.push(match keep {
-                    true if v > 0.0 => vl / v,
-                    true => Vec3::ZERO,
-                    // Without the visibility apart: the mean `V · L`.
-                    false => vl / self.bins[i % per].solid_angle,
-                });
-                if keep {
-                    vis.push((v / self.bins[i % per].solid_angle).min(1.0));
+            // Per bin the mean `V · L`; with the visibility apart, per pair of bins the means
+            // of `V` and of `√V`.
+            let light: Vec<Vec3> = bins
+                .iter()
+                .enumerate()
+                .map(|(i, b)| b.0 / self.bins[i % per].solid_angle)
+                .collect();
+            let mut vis = Vec::new();
+            if self.config.keep_visibility {
+                let pairs = self.pairs.len();
+                let mut sums = vec![(0.0f32, 0.0f32); 2 * pairs];
+                for (i, &(_, v, root)) in bins.iter().enumerate() {
+                    let p = &mut sums[(i / per) * pairs + self.bins[i % per].pair as usize];
+                    (p.0, p.1) = (p.0 + v, p.1 + root);
                 }
-            }
-            for (i, &(_, _, root)) in bins.iter().enumerate().filter(|_| keep) {
-                vis.push((root / self.bins[i % per].solid_angle).min(1.0));
+                let mean = |(i, s): (usize, f32)| (s / self.pairs[i % pairs]).min(1.0);
+                vis.extend(sums.iter().map(|s| s.0).enumerate().map(mean));
+                vis.extend(sums.iter().map(|s| s.1).enumerate().map(mean));
             }
             // Relative to the brightest value, so that no light overflows half precision.
             let brightest = light.iter().map(|b| b.max_element()).fold(0.0, f32::max);
@@ -895,17 +917,21 @@ fn shard_of(key: &Key) -> usize {
     (h >> 58) as usize % SHARDS
 }
 
-/// The bins of a strand record: each ring's faces merged into at most `per_ring` runs.
+/// The bins of a strand record: each ring's faces merged into at most `per_ring` runs, and
+/// each two adjacent runs of a ring into a pair (the last alone where the ring has an odd
+/// count).
 fn bins(layout: &Layout, per_ring: u32) -> (Vec<Bin>, Vec<u32>) {
     let faces = layout.faces();
     let mut bins = Vec::new();
     let mut face_bin = vec![0u32; faces.len()];
+    let mut pairs = 0;
     for (r, ring) in layout.rings().iter().enumerate() {
         let first = ring.first_face as usize;
         let count = ring.faces as usize;
         let per = count.div_ceil(per_ring as usize);
+        let ring_pairs = pairs;
         // Equal runs where the ring divides; the last run takes what is left.
-        for start in (0..count).step_by(per) {
+        for (j, start) in (0..count).step_by(per).enumerate() {
             let run = first + start..first + (start + per).min(count);
             let mut bin = Bin {
                 direction: Vec3::ZERO,
@@ -913,6 +939,7 @@ fn bins(layout: &Layout, per_ring: u32) -> (Vec<Bin>, Vec<u32>) {
                 vector_integral: Vec3::ZERO,
                 sine_integral: 0.0,
                 ring: r as u32,
+                pair: ring_pairs + j as u32 / 2,
             };
             for i in run {
                 let f = &faces[i];
@@ -931,6 +958,7 @@ fn bins(layout: &Layout, per_ring: u32) -> (Vec<Bin>, Vec<u32>) {
                 xy.normalize() * centre.truncate().length()
             };
             bin.direction = xy.extend(centre.z);
+            pairs = bin.pair + 1;
             bins.push(bin);
         }
     }

@@ -100,6 +100,15 @@ fn fiber() -> Material {
     Material::Fiber(igloo::Fiber::from_melanin(1.3, 0.0).unwrap())
 }
 
+/// [`fiber`] scattering the light once.
+fn once() -> Material {
+    let Material::Fiber(mut f) = fiber() else {
+        unreachable!()
+    };
+    f.multiple_scattering = false;
+    Material::Fiber(f)
+}
+
 fn kajiya_kay() -> Material {
     Material::KajiyaKay(KajiyaKay::new(Vec3::new(0.6, 0.4, 0.3), Vec3::splat(0.3), 40.0).unwrap())
 }
@@ -157,8 +166,9 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
     // (here of spacing 1/8) a root lies on a vertex and is the strand point nearest it, so the
     // vertex's record is the root's answer; either way the sample (its fraction 0) reads it.
     for strand_contrast in [0.0, f32::INFINITY] {
-        // Every face its own bin: the fiber sees the faces themselves (their light kept in
-        // half precision, rounded by at most 2^-11 of itself).
+        // Every face its own bin: the fiber scattering once sees the faces themselves (their
+        // light kept in half precision, rounded by at most 2^-11 of itself); with the light
+        // between fibers, which reads the visibility of each two adjacent bins, near them.
         let fine = cache(
             &s,
             CacheOptions {
@@ -185,14 +195,16 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
                 spacing: 0.125,
             };
             let point = ShadingPoint::strand(seg.p0, (seg.p1 - seg.p0).normalize(), Some(*strand));
-            let want = per_sample(&s, point, &fiber(), wo);
-            let got = fine
-                .shade_strand(&sample, &fiber(), wo, &mut scratch)
-                .unwrap();
-            assert!(
-                close(got, want, 1e-3),
-                "fiber at strand {strand} ({strand_contrast}): {got} vs {want}"
-            );
+            for (fiber, within) in [(once(), 1e-3), (fiber(), 2e-2)] {
+                let want = per_sample(&s, point, &fiber, wo);
+                let got = fine
+                    .shade_strand(&sample, &fiber, wo, &mut scratch)
+                    .unwrap();
+                assert!(
+                    close(got, want, within),
+                    "{fiber:?} at strand {strand} ({strand_contrast}): {got} vs {want}"
+                );
+            }
             let want = per_sample(&s, point, &kajiya_kay(), wo);
             let got = coarse
                 .shade_strand(&sample, &kajiya_kay(), wo, &mut scratch)
@@ -789,7 +801,7 @@ fn surface_samples_refine_where_the_records_differ() {
 #[test]
 fn records_without_the_visibility_apart_are_smaller_and_shade_the_same() {
     // A Kajiya-Kay strand scatters the light once: records that keep only `V · L` shade it as
-    // records with the visibility apart do, in a third of the memory under white light. A
+    // records with the visibility apart do, in about half the memory under white light. A
     // fiber's light between fibers needs the visibility: without it the fiber receives only
     // the light that passes the hair, as if it scattered once.
     let mut s = setup();
@@ -804,11 +816,7 @@ fn records_without_the_visibility_apart_are_smaller_and_shade_the_same() {
             ..Default::default()
         },
     );
-    let Material::Fiber(mut once) = fiber() else {
-        unreachable!()
-    };
-    once.multiple_scattering = false;
-    let once = Material::Fiber(once);
+    let once = once();
     let mut scratch = CacheScratch::default();
     for x in &strands[..200] {
         for m in [kajiya_kay(), once.clone()] {
@@ -823,7 +831,7 @@ fn records_without_the_visibility_apart_are_smaller_and_shade_the_same() {
     let (k, f) = (kept.stats(), folded.stats());
     assert_eq!(k.records, f.records);
     eprintln!("bytes: {} kept apart, {} folded", k.bytes, f.bytes);
-    assert!(f.bytes < k.bytes * 3 / 5, "{} vs {}", f.bytes, k.bytes);
+    assert!(f.bytes < k.bytes * 3 / 4, "{} vs {}", f.bytes, k.bytes);
 }
 
 #[test]

@@ -1,13 +1,16 @@
 //! `igloo_shade` (and the `igloo_lighting_*` and `igloo_material_default` calls that set it up)
 //! with arguments decoded from arbitrary bytes: a lighting built by a sequence of setters and
 //! adders with any floats (constant, sky, small lat-long maps with any `to_world`, rectangles,
-//! disks, spheres, suns), a material of any `size`, `kind` and fields, a visibility array of the
-//! right or wrong length with values in or out of [0, 1], any point, axis, view and options.
+//! disks, spheres, suns, the hair's forward share for surfaces), a material of any `size`,
+//! `kind` and fields (the fiber's light between fibers on, off or neither), a visibility array
+//! of the right or wrong length with values in or out of [0, 1], any point, axis, view and
+//! options; and `igloo_fiber_albedos` of the material.
 //!
 //! Checked: the status and message contract of every call; a failed setter leaves the light
 //! count unchanged and a successful adder adds one; a failed `igloo_shade` writes nothing; a
 //! successful one gives finite, non-negative radiance, the same bits twice, exactly 0 when
-//! every face is blocked, and never more than with every face open.
+//! every face is blocked, and never more than with every face open; a fiber's albedos are
+//! written only on success, each in [0, 1], and together at most 1 (within the quadrature's 2%).
 #![no_main]
 
 use igloo_fuzz::igloo_ffi::*;
@@ -61,7 +64,8 @@ fn lighting_op(input: &mut Input, l: *mut IglooLighting) -> (IglooStatus, bool) 
     // SAFETY (every call): `l` is a live lighting used by this thread only (or NULL now and
     // then, refused); arrays are valid for their lengths or have lengths that are refused.
     unsafe {
-        match input.u8() % 8 {
+        match input.u8() % 9 {
+            8 => (igloo_lighting_set_hair_forward(l, input.color()), false),
             0 => (igloo_lighting_set_constant(l, input.color()), false),
             1 => (
                 igloo_lighting_set_sky(l, input.color(), input.color(), input.unit()),
@@ -195,8 +199,9 @@ fn material(input: &mut Input) -> Option<IglooMaterial> {
     }
     // Change a few fields.
     for _ in 0..input.below(4) {
-        match input.u8() % 10 {
-            0 => m.size = [0, 4, 48, 56, u32::MAX][input.below(5) as usize],
+        match input.u8() % 11 {
+            10 => m.multiple_scattering = [0, 1, 2, u32::MAX][input.below(4) as usize],
+            0 => m.size = [0, 4, 48, 52, 56, u32::MAX][input.below(6) as usize],
             1 => m.kind = input.u32() % 5,
             2 => m.color = input.color(),
             3 => m.specular = input.color(),
@@ -209,6 +214,49 @@ fn material(input: &mut Input) -> Option<IglooMaterial> {
         }
     }
     Some(m)
+}
+
+/// `igloo_fiber_albedos` of `material` (NULL where it is `None`), with a NULL backward output
+/// where `null_back`.
+fn albedos(material: Option<&IglooMaterial>, null_back: bool) {
+    let (mut forward, mut backward) = (SENTINEL_VEC3, SENTINEL_VEC3);
+    let back_ptr: *mut IglooVec3 = if null_back {
+        std::ptr::null_mut()
+    } else {
+        &mut backward
+    };
+    // SAFETY: `material` is NULL or a whole struct; the outputs are writable or NULL.
+    let status = unsafe {
+        igloo_fiber_albedos(
+            material.map_or(std::ptr::null(), |m| m as *const IglooMaterial),
+            &mut forward,
+            back_ptr,
+        )
+    };
+    if !check_status(status, "igloo_fiber_albedos") {
+        assert!(
+            forward == SENTINEL_VEC3 && backward == SENTINEL_VEC3,
+            "igloo_fiber_albedos failed but wrote an output"
+        );
+        return;
+    }
+    let m = material.expect("a NULL material is refused");
+    assert_eq!(
+        m.kind, IGLOO_MATERIAL_FIBER,
+        "albedos of a non-fiber material"
+    );
+    assert_eq!(backward == SENTINEL_VEC3, null_back, "the backward output");
+    for (f, b) in [
+        (forward.x, backward.x),
+        (forward.y, backward.y),
+        (forward.z, backward.z),
+    ] {
+        let b = if null_back { 0.0 } else { b };
+        assert!(
+            (0.0..=1.0).contains(&f) && (0.0..=1.0).contains(&b) && f + b <= 1.02,
+            "fiber albedos forward {f}, backward {b}"
+        );
+    }
 }
 
 fuzz_target!(|data: &[u8]| {
@@ -245,6 +293,9 @@ fuzz_target!(|data: &[u8]| {
         let view = input.unit();
         let options = input.options();
         let mat = material(&mut input);
+        if input.u8() % 4 == 0 {
+            albedos(mat.as_ref(), input.u8() % 8 == 0);
+        }
         let need = layout.face_count() * hemispheres(&options);
         let len = match input.u8() % 16 {
             0 => need.saturating_sub(1),

@@ -479,6 +479,38 @@ fn cached_answers_are_near_the_per_sample_ones() {
     assert!(near < 0.01, "spacing 0.02: {near}");
 }
 
+/// A square bundle of `side` x `side` vertical strands `pitch` apart (width 0.012, opacity
+/// `opacity`), each of `vertices` points from height `start` in steps of `step`, under a white
+/// sky with nothing else in the scene.
+fn bundle(side: usize, pitch: f32, vertices: usize, start: f32, step: f32, opacity: f32) -> Setup {
+    let mut points = Vec::new();
+    let mut counts = Vec::new();
+    let centre = (side as f32 - 1.0) * 0.5;
+    for i in 0..side {
+        for j in 0..side {
+            let (x, z) = ((i as f32 - centre) * pitch, (j as f32 - centre) * pitch);
+            for k in 0..vertices {
+                points.push(Vec3::new(x, start + k as f32 * step, z));
+            }
+            counts.push(vertices as u32);
+        }
+    }
+    let strands = igloo::Strands {
+        widths: vec![0.012; points.len()],
+        opacities: vec![opacity; counts.len()],
+        points,
+        counts,
+    };
+    let segments: Vec<_> = strands.segments().collect();
+    Setup {
+        scene: Arc::new(Scene::new(strands, Vec::new()).unwrap()),
+        strands: segments,
+        triangles: Vec::new(),
+        lighting: Lighting::ambient(),
+        ..setup()
+    }
+}
+
 #[test]
 fn dense_hair_reads_its_own_strand() {
     // A bundle of opaque strands a width apart: light falls off within a few strands of its
@@ -486,33 +518,7 @@ fn dense_hair_reads_its_own_strand() {
     // sample's. Along the strands (the default), and mixed (the lattice, but the sample's own
     // strand where the lattice's records differ), the cache comes far nearer the per-sample
     // query there than the lattice alone.
-    let base = setup();
-    let mut points = Vec::new();
-    let mut counts = Vec::new();
-    for i in 0..20 {
-        for j in 0..20 {
-            let x = (i as f32 - 9.5) * 0.012;
-            let z = (j as f32 - 9.5) * 0.012;
-            for k in 0..8 {
-                points.push(Vec3::new(x, k as f32 * 0.1, z));
-            }
-            counts.push(8);
-        }
-    }
-    let strands = igloo::Strands {
-        widths: vec![0.012; points.len()],
-        opacities: vec![1.0; counts.len()],
-        points,
-        counts,
-    };
-    let segments: Vec<_> = strands.segments().collect();
-    let s = Setup {
-        scene: Arc::new(Scene::new(strands, Vec::new()).unwrap()),
-        strands: segments,
-        triangles: Vec::new(),
-        lighting: Lighting::ambient(),
-        ..base
-    };
+    let s = bundle(20, 0.012, 8, 0.0, 0.1, 1.0);
     let wo = Vec3::new(0.0, 0.3, 1.0).normalize();
     let error = |strand_contrast: f32| {
         let cache = cache(
@@ -563,33 +569,7 @@ fn samples_before_a_tip_read_finer_records() {
     // the tips the light rises steeply (the open sky below the bundle), faster than linearly,
     // so that from the two records around it a sample there comes out too bright. Refined
     // where the two differ (the default) it comes out near the per-sample query.
-    let base = setup();
-    let mut points = Vec::new();
-    let mut counts = Vec::new();
-    for i in 0..16 {
-        for j in 0..16 {
-            let x = (i as f32 - 7.5) * 0.02;
-            let z = (j as f32 - 7.5) * 0.02;
-            for k in 0..9 {
-                points.push(Vec3::new(x, 0.8 - k as f32 * 0.1, z));
-            }
-            counts.push(9);
-        }
-    }
-    let strands = igloo::Strands {
-        widths: vec![0.012; points.len()],
-        opacities: vec![0.5; counts.len()],
-        points,
-        counts,
-    };
-    let segments: Vec<_> = strands.segments().collect();
-    let s = Setup {
-        scene: Arc::new(Scene::new(strands, Vec::new()).unwrap()),
-        strands: segments,
-        triangles: Vec::new(),
-        lighting: Lighting::ambient(),
-        ..base
-    };
+    let s = bundle(16, 0.02, 9, 0.8, -0.1, 0.5);
     let wo = Vec3::new(0.0, 0.3, 1.0).normalize();
     let difference = |refine: u32| {
         let cache = cache(

@@ -333,14 +333,12 @@ impl Default for Args {
 
 /// `--hair-melanin`: `E` or `E,P`, each from 0 to 50.
 fn melanin(flag: &str, value: &str) -> Result<(f32, f32), Error> {
-    let concentration = |v: &str| {
-        args::number(flag, v, 0.0, 50.0)
-            .map_err(|_| args::bad_value(flag, "E or E,P, each from 0 to 50", value))
-    };
+    let bad = || args::bad_value(flag, "E or E,P, each from 0 to 50", value);
+    let concentration = |v: &str| args::number(flag, v, 0.0, 50.0).map_err(|_| bad());
     match args::list(value, concentration)?[..] {
         [e] => Ok((e, 0.0)),
         [e, p] => Ok((e, p)),
-        _ => Err(args::bad_value(flag, "E or E,P, each from 0 to 50", value)),
+        _ => Err(bad()),
     }
 }
 

@@ -643,9 +643,32 @@ impl Fiber {
         mean_albedos(&self.albedo_nodes())
     }
 
+    /// [`Fiber::albedos`] at the nodes. Every fiber shaded with its light between fibers needs
+    /// them (each a quadrature over the fiber's width, about 5 µs together), and a host
+    /// shades the same fiber point after point: the last fiber's nodes are kept per thread,
+    /// by the parameters they depend on.
     fn albedo_nodes(&self) -> AlbedoNodes {
+        type Key = [u32; 5];
+        thread_local! {
+            static LAST: std::cell::Cell<Option<(Key, AlbedoNodes)>> =
+                const { std::cell::Cell::new(None) };
+        }
+        let key = [
+            self.sigma_a.x.to_bits(),
+            self.sigma_a.y.to_bits(),
+            self.sigma_a.z.to_bits(),
+            self.beta_n.to_bits(),
+            self.eta.to_bits(),
+        ];
+        if let Some((k, nodes)) = LAST.get() {
+            if k == key {
+                return nodes;
+            }
+        }
         let last = (ALBEDO_NODES - 1) as f32;
-        std::array::from_fn(|k| self.albedos(k as f32 / last))
+        let nodes = std::array::from_fn(|k| self.albedos(k as f32 / last));
+        LAST.set(Some((key, nodes)));
+        nodes
     }
 }
 

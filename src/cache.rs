@@ -799,34 +799,29 @@ impl Cache {
             let lit = s.faces.iter().zip(&s.visibility).zip(&s.incident);
             let per = self.bins.len();
             let f = self.layout.face_count();
-            // Per bin `Σ V L ω`, `Σ V ω` and `Σ √V ω`.
-            let mut bins = vec![(Vec3::ZERO, 0.0f32, 0.0f32); 2 * per];
+            // Per bin `Σ V L ω`; with the visibility apart, per pair of bins `Σ V ω` and
+            // `Σ √V ω`.
+            let keep = self.config.keep_visibility;
+            let pairs = if keep { self.pairs.len() } else { 0 };
+            let mut light = vec![Vec3::ZERO; 2 * per];
+            let mut sums = vec![(0.0f32, 0.0f32); 2 * pairs];
             for (i, ((face, &v), &l)) in lit.enumerate() {
-                let b = &mut bins[(i / f) * per + self.face_bin[i % f] as usize];
-                b.0 += l * (v * face.solid_angle);
-                b.1 += v * face.solid_angle;
-                b.2 += v.max(0.0).sqrt() * face.solid_angle;
-            }
-            let total = bins.iter().map(|b| b.0.element_sum()).sum();
-            // Per bin the mean `V · L`; with the visibility apart, per pair of bins the means
-            // of `V` and of `√V`.
-            let light: Vec<Vec3> = bins
-                .iter()
-                .enumerate()
-                .map(|(i, b)| b.0 / self.bins[i % per].solid_angle)
-                .collect();
-            let mut vis = Vec::new();
-            if self.config.keep_visibility {
-                let pairs = self.pairs.len();
-                let mut sums = vec![(0.0f32, 0.0f32); 2 * pairs];
-                for (i, &(_, v, root)) in bins.iter().enumerate() {
-                    let p = &mut sums[(i / per) * pairs + self.bins[i % per].pair as usize];
-                    (p.0, p.1) = (p.0 + v, p.1 + root);
+                let (h, b) = (i / f, self.face_bin[i % f] as usize);
+                light[h * per + b] += l * (v * face.solid_angle);
+                if keep {
+                    let p = &mut sums[h * pairs + self.bins[b].pair as usize];
+                    p.0 += v * face.solid_angle;
+                    p.1 += v.max(0.0).sqrt() * face.solid_angle;
                 }
-                let mean = |(i, s): (usize, f32)| (s / self.pairs[i % pairs]).min(1.0);
-                vis.extend(sums.iter().map(|s| s.0).enumerate().map(mean));
-                vis.extend(sums.iter().map(|s| s.1).enumerate().map(mean));
             }
+            let total = light.iter().map(|b| b.element_sum()).sum();
+            // Per bin the mean `V · L`, per pair the means of `V` and of `√V`.
+            for (i, b) in light.iter_mut().enumerate() {
+                *b /= self.bins[i % per].solid_angle;
+            }
+            let mean = |(i, s): (usize, f32)| (s / self.pairs[i % pairs]).min(1.0);
+            let vis = (sums.iter().map(|s| s.0).enumerate().map(mean))
+                .chain(sums.iter().map(|s| s.1).enumerate().map(mean));
             // Relative to the brightest value, so that no light overflows half precision.
             let brightest = light.iter().map(|b| b.max_element()).fold(0.0, f32::max);
             let scale = if brightest > 0.0 { brightest } else { 1.0 };

@@ -228,6 +228,14 @@ impl StrandSet {
     }
 }
 
+/// The interval of `origin + t dir` a ray is traced over: `t_min` clamped to `>= 0`, and
+/// `t_max` (the interval may be empty); `None` for a ray that cannot be traced (a non-finite
+/// or zero `dir`, a non-finite `origin`, a NaN bound).
+fn traced_interval(origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
+    let traceable = origin.is_finite() && dir.is_finite() && dir != Vec3::ZERO;
+    (traceable && !t_min.is_nan() && !t_max.is_nan()).then(|| (t_min.max(0.0), t_max))
+}
+
 impl EmbreeScene {
     /// Builds the Embree scene (BVH build on Embree's threads).
     ///
@@ -331,13 +339,9 @@ impl EmbreeScene {
 
     /// Transmittance without the FTZ/DAZ guard (callers hold one).
     fn trace(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32, ignore: Option<u32>) -> f32 {
-        if !(origin.is_finite() && dir.is_finite() && dir != Vec3::ZERO)
-            || t_min.is_nan()
-            || t_max.is_nan()
-        {
+        let Some((t_min, t_max)) = traced_interval(origin, dir, t_min, t_max) else {
             return f32::NAN;
-        }
-        let t_min = t_min.max(0.0);
+        };
         if t_max <= t_min {
             return 1.0;
         }
@@ -532,6 +536,12 @@ impl EmbreeScene {
         out: &mut Vec<Crossing>,
     ) {
         out.clear();
+        let Some((t_min, t_max)) = traced_interval(origin, dir, t_min, t_max) else {
+            return;
+        };
+        if t_max <= t_min {
+            return;
+        }
         let _ftz = FlushDenormals::new();
         let unit_dir = dir.normalize_or_zero();
         let mut filter = |hit: Hit| -> bool {
@@ -561,13 +571,8 @@ impl EmbreeScene {
             }
             false
         };
-        self.scene.occluded(
-            origin.into(),
-            dir.into(),
-            t_min.max(0.0),
-            t_max,
-            &mut filter,
-        );
+        self.scene
+            .occluded(origin.into(), dir.into(), t_min, t_max, &mut filter);
         out.sort_by(|a, b| a.t().total_cmp(&b.t()));
         // Keep each strand's nearest crossing (entry and exit, and joints, report it again).
         let mut seen = StrandSet::new();

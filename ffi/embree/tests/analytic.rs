@@ -2,7 +2,7 @@
 //! ambient occlusion of geometry with a closed-form solid angle.
 
 use glam::Vec3;
-use igloo_embree::{EmbreeScene, Ray, StrandInput};
+use igloo_embree::{Crossing, EmbreeScene, Ray, StrandInput};
 
 const INF: f32 = f32::INFINITY;
 
@@ -212,6 +212,62 @@ fn degenerate_rays() {
     assert!(s
         .mean_transmittance_weighted(Vec3::ZERO, 0.0, INF, None, 0, |_| (Vec3::X, Vec3::ONE))
         .is_nan());
+    // A ray that is not traced, or an empty interval, crosses nothing, even where it would
+    // meet a strand and a plane.
+    let s = scene(
+        &[(&[v(-1.0, 0.0, 0.0), v(1.0, 0.0, 0.0)], &[0.1, 0.1], 0.5)],
+        &plane(1.0),
+    );
+    let mut out = vec![Crossing::Triangle {
+        t: 0.0,
+        index: 0,
+        normal: Vec3::Y,
+    }];
+    let origin = v(0.3, -2.0, 0.0);
+    for (o, d, t0, t1) in [
+        (origin, Vec3::ZERO, 0.0, INF),
+        (Vec3::NAN, Vec3::Y, 0.0, INF),
+        (origin, Vec3::Y, f32::NAN, INF),
+        (origin, Vec3::Y, 0.0, f32::NAN),
+        (origin, Vec3::Y, 5.0, 1.0),
+    ] {
+        s.crossings(o, d, t0, t1, None, &mut out);
+        assert!(out.is_empty(), "{o} {d} {t0} {t1}: {out:?}");
+    }
+}
+
+#[test]
+fn crossings_list_each_strand_once_nearest_first_to_the_first_opaque() {
+    let s = scene(
+        &[
+            (&[v(-1.0, 0.0, 0.0), v(1.0, 0.0, 0.0)], &[0.1, 0.1], 0.5),
+            (&[v(-1.0, 0.5, 0.0), v(1.0, 0.5, 0.0)], &[0.1, 0.1], 0.25),
+        ],
+        &plane(1.0),
+    );
+    let mut out = Vec::new();
+    let origin = v(0.3, -2.0, 0.0);
+    s.crossings(origin, Vec3::Y, 0.0, INF, None, &mut out);
+    let strands: Vec<u32> = out
+        .iter()
+        .filter_map(|c| match *c {
+            Crossing::Strand { strand, .. } => Some(strand),
+            Crossing::Triangle { .. } => None,
+        })
+        .collect();
+    assert_eq!(strands, [0, 1], "{out:?}");
+    assert!(out.windows(2).all(|w| w[0].t() <= w[1].t()), "{out:?}");
+    let last = out.last().unwrap();
+    assert!(
+        matches!(last, Crossing::Triangle { .. }) && last.opaque(),
+        "{out:?}"
+    );
+    assert!((last.t() - 3.0).abs() < 1e-4, "{out:?}");
+    // The product over them is the transmittance: 0 with the plane, (1 - 0.5)(1 - 0.25)
+    // below it.
+    s.crossings(origin, Vec3::Y, 0.0, 2.9, Some(1), &mut out);
+    assert_eq!(out.len(), 1, "{out:?}");
+    assert_eq!(s.transmittance(origin, Vec3::Y, 0.0, 2.9, None), 0.375);
 }
 
 #[test]

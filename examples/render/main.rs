@@ -342,6 +342,16 @@ fn melanin(flag: &str, value: &str) -> Result<(f32, f32), Error> {
     }
 }
 
+/// The fiber of hair of colour `color`: of pigment `melanin` (eumelanin, pheomelanin) where
+/// the scene gives the hair no colour ([`setup::HAIR_COLOR`]), else of that colour.
+fn hair_fiber(color: Vec3, (eumelanin, pheomelanin): (f32, f32)) -> Result<Fiber, igloo::Error> {
+    if color == setup::HAIR_COLOR {
+        Fiber::from_melanin(eumelanin, pheomelanin)
+    } else {
+        Fiber::from_color(color)
+    }
+}
+
 /// Parse the arguments after the program name (`args::split`: `--flag value` or
 /// `--flag=value`). A repeated option takes its last value, except `--out`, which adds an
 /// output. Refused with a usage error: a bad value, or an option that the others leave
@@ -576,14 +586,13 @@ impl Renderer {
             && args.lighting != LightingChoice::Ao
             && !shading.seg_colors.is_empty())
         .then(|| {
-            let sum: Vec3 = shading.seg_colors.iter().sum();
-            let mean = sum / shading.seg_colors.len() as f32;
-            let fiber = if shading.seg_colors.iter().all(|&c| c == setup::HAIR_COLOR) {
-                Fiber::from_melanin(args.hair_melanin.0, args.hair_melanin.1)
+            let color = if shading.seg_colors.iter().all(|&c| c == setup::HAIR_COLOR) {
+                setup::HAIR_COLOR
             } else {
-                Fiber::from_color(mean)
+                let sum: Vec3 = shading.seg_colors.iter().sum();
+                sum / shading.seg_colors.len() as f32
             };
-            fiber.map_or(Vec3::ZERO, |f| f.mean_albedos().0)
+            hair_fiber(color, args.hair_melanin).map_or(Vec3::ZERO, |f| f.mean_albedos().0)
         });
         let opts = Options {
             far_field: args.far_field,
@@ -650,12 +659,8 @@ impl Renderer {
                 KajiyaKay::new(color, Vec3::splat(0.25), 60.0).expect("valid constants"),
             )
         } else {
-            let mut fiber = if color == setup::HAIR_COLOR {
-                let (eumelanin, pheomelanin) = self.hair_melanin;
-                Fiber::from_melanin(eumelanin, pheomelanin).expect("checked by parse_args")
-            } else {
-                Fiber::from_color(color).expect("colour is finite")
-            };
+            let mut fiber =
+                hair_fiber(color, self.hair_melanin).expect("finite colours, melanin parsed");
             fiber.multiple_scattering = self.multiple_scattering;
             Material::Fiber(fiber)
         }

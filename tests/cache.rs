@@ -167,8 +167,9 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
     // vertex's record is the root's answer; either way the sample (its fraction 0) reads it.
     for strand_contrast in [0.0, f32::INFINITY] {
         // Every face its own bin: the fiber scattering once sees the faces themselves (their
-        // light kept in half precision, rounded by at most 2^-11 of itself); with the light
-        // between fibers, which reads the visibility of each two adjacent bins, near them.
+        // light kept in 8 bits, each rounded up or down at random by up to a step, 1.2% near
+        // the brightest: its lobes' sums within 1%); with the light between fibers, which
+        // reads the visibility of each two adjacent bins, near them.
         let fine = cache(
             &s,
             CacheOptions {
@@ -177,8 +178,9 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
                 ..Default::default()
             },
         );
-        // One bin a ring: still exact for Kajiya-Kay at a sample whose tangent is its
-        // record's, for its lobes depend on the angle from the strand alone.
+        // One bin a ring: exact for Kajiya-Kay at a sample whose tangent is its record's, for
+        // its lobes depend on the angle from the strand alone, but for the light's rounding
+        // (within 1% over a specular lobe of a few rings).
         let coarse = cache(
             &s,
             CacheOptions {
@@ -195,7 +197,7 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
                 spacing: 0.125,
             };
             let point = ShadingPoint::strand(seg.p0, (seg.p1 - seg.p0).normalize(), Some(*strand));
-            for (fiber, within) in [(once(), 1e-3), (fiber(), 2e-2)] {
+            for (fiber, within) in [(once(), 1e-2), (fiber(), 2e-2)] {
                 let want = per_sample(&s, point, &fiber, wo);
                 let got = fine
                     .shade_strand(&sample, &fiber, wo, &mut scratch)
@@ -210,7 +212,7 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
                 .shade_strand(&sample, &kajiya_kay(), wo, &mut scratch)
                 .unwrap();
             assert!(
-                close(got, want, 1e-3),
+                close(got, want, 1e-2),
                 "Kajiya-Kay at strand {strand} ({strand_contrast}): {got} vs {want}"
             );
             checked += 1;
@@ -407,17 +409,18 @@ fn strand_light_is_what_shade_strand_shades() {
             .zip(vis.iter().zip(&inc))
             .map(|(f, (&v, &l))| l * (v * f.solid_angle))
             .sum();
+        // Within the light's rounding: over the 158 bins, 0.5%.
         assert!(
-            close(total, want, 1e-3),
+            close(total, want, 5e-3),
             "strand {strand}: {total} vs {want}"
         );
     }
 }
 
 #[test]
-fn bright_light_stays_within_half_precision() {
-    // Records keep light in half precision (largest finite value 65504) relative to their
-    // brightest bin: a light a million times brighter gives a million times the answer.
+fn bright_light_gives_a_bright_answer() {
+    // Records keep light relative to their brightest bin: a light a million times brighter
+    // gives a million times the answer (the same codes).
     let mut s = lattice_setup();
     s.lighting.environment = igloo::lighting::Environment::Constant(Vec3::new(0.2, 0.3, 0.4));
     let dim = cache(&s, CacheOptions::default());
@@ -798,7 +801,7 @@ fn records_without_the_visibility_apart_are_smaller_and_shade_the_same() {
     );
     let once = once();
     let mut scratch = CacheScratch::default();
-    for x in &strands[..200] {
+    for x in &strands {
         for m in [kajiya_kay(), once.clone()] {
             let a = kept.shade_strand(x, &m, wo, &mut scratch).unwrap();
             let b = folded.shade_strand(x, &m, wo, &mut scratch).unwrap();

@@ -10,9 +10,10 @@
 //! library's accesses, runs the same program in `valgrind.rs`). What TSan checks is that the host's
 //! pattern is race-free as far as C can see: the threads' writes into their own output
 //! buffers against the main thread's reads after `pthread_join`, the buffers' reuse between
-//! calls, and the library's allocations and frees on 16 threads. It gives a clean signal
-//! here: the library's internal synchronisation is invisible to it and nothing uninstrumented
-//! touches C-visible memory concurrently, so it reports nothing spurious; its seeded race
+//! calls, and the library's allocations and frees on 16 threads. The library's internal
+//! synchronisation is invisible to it: the cache's record store, which copies bytes into and
+//! out of its arenas (intercepted memcpy) under a Rust lock, would read as racing, and is
+//! suppressed by name (`ffi/tests/tsan.supp`, nothing else); its seeded race
 //! (`sanitizers.rs`) shows it reports a real one.
 
 mod common;

@@ -35,6 +35,8 @@ pub const UBSAN_OPTIONS: &str = "print_stacktrace=1:halt_on_error=1";
 
 /// ThreadSanitizer, runtime linked statically.
 pub const TSAN: &[&str] = &["-O1", "-g", "-fsanitize=thread", "-static-libtsan"];
+/// `TSAN_OPTIONS` for the runs, before `suppressions=` (`ffi/tests/tsan.supp`: the cache's
+/// record store, whose copies are ordered by a lock TSan does not see).
 pub const TSAN_OPTIONS: &str = "halt_on_error=1:second_deadlock_stack=1";
 
 /// What a sanitizer's report begins with, and LeakSanitizer's own failure to run.
@@ -287,12 +289,18 @@ pub fn run_asan(exe: &Path, args: &[&str]) -> Sanitized {
     }
 }
 
+/// [`TSAN_OPTIONS`] with the suppressions file.
+pub fn tsan_options() -> String {
+    let supp = workspace().join("ffi/tests/tsan.supp");
+    format!("{TSAN_OPTIONS}:suppressions={}", supp.display())
+}
+
 /// Runs a TSan binary with `args`.
 pub fn run_tsan(exe: &Path, args: &[&str]) -> Sanitized {
     let out = output(
         Command::new(exe)
             .args(args)
-            .env("TSAN_OPTIONS", TSAN_OPTIONS),
+            .env("TSAN_OPTIONS", tsan_options()),
     );
     Sanitized {
         stdout: String::from_utf8_lossy(&out.stdout).into_owned(),

@@ -36,23 +36,27 @@
 //! primitive's distance), rounded down to a power of two so that samples at similar footprints
 //! share records.
 //!
-//! Memory is bounded by [`CacheOptions::max_bytes`]: past it, records are computed for the
-//! sample that needs them and not kept (slower, and the same image).
+//! Records are kept compact ([`store`]): a strand record's values in 8 bits each (4 for the
+//! spread of `V`), rounded up or down at random with the odds that keep each in expectation,
+//! about 290 bytes at the default 256 faces and 8 bins a ring under white light; a surface
+//! record in 24. Memory is bounded by [`CacheOptions::max_bytes`]: past it, records are
+//! computed for the sample that needs them and not kept (slower, and the same image).
 
 use crate::hash;
 use crate::igloo::Layout;
 use crate::lighting::Lighting;
-use crate::primitives::{Segment, ShadingPoint};
+use crate::primitives::{PointKind, Segment, ShadingPoint};
 use crate::projection::Frame;
 use crate::query::{Options, Workspace};
 use crate::scene::{face_directions_into, Scene, WorldFace};
 use crate::shading::{light_through_hair, Material};
 use crate::Error;
 use glam::Vec3;
-use half::f16;
-use std::collections::HashMap;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, RwLock};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use store::{Key, Store};
+
+mod store;
 
 /// How a [`Cache`] places and keeps its records.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,7 +76,7 @@ pub struct CacheOptions {
     /// the brightest (sharp shadows: a sun's through the hair, contact shadows), the sample
     /// reads a lattice of half the spacing instead, down to `refine` halvings (at most
     /// [`MAX_REFINE`]). Surface records are cheap (a ground point's query costs a fraction of a
-    /// strand point's, and a record 36 bytes). A strand sample refines in the same way only in
+    /// strand point's, and a record 24 bytes). A strand sample refines in the same way only in
     /// its strand's last interval, before the tip, where the light changes fastest along the
     /// strand (elsewhere refining cost up to twice the time for a fifth less error).
     pub contrast: f32,
@@ -126,7 +130,8 @@ impl Default for CacheOptions {
 pub struct CacheStats {
     /// Records kept.
     pub records: usize,
-    /// Their memory, in bytes (records and their share of the maps).
+    /// Their memory, in bytes: the arenas that hold the records (with the part of their last
+    /// chunks not yet filled) and the tables that find them.
     pub bytes: usize,
     /// Samples answered.
     pub lookups: u64,
@@ -164,61 +169,6 @@ pub struct SurfaceSample {
     pub spacing: f32,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-enum Key {
-    Lattice {
-        level: i8,
-        vertex: [i32; 3],
-    },
-    Along {
-        strand: u32,
-        level: i8,
-        step: u32,
-    },
-    Surface {
-        triangle: u64,
-        level: i8,
-        side: bool,
-        i: u32,
-        j: u32,
-    },
-}
-
-#[derive(Clone, Debug)]
-enum Record {
-    Strand {
-        /// The record's point (its frame's).
-        at: ShadingPoint,
-        /// The brightest bin's value, which `halves` are relative to (so that any light stays
-        /// within half precision's range).
-        scale: f32,
-        /// The light it receives in all, `Σ V (r + g + b) ω` over the faces, to compare
-        /// records.
-        total: f32,
-        /// Per bin, hemisphere 0's bins then hemisphere 1's, over `scale`, RGB or one value a
-        /// bin where every bin is grey (white light): the mean `V · L`; then with
-        /// [`CacheOptions::keep_visibility`] per pair of bins ([`Bin::pair`], hemisphere 0's
-        /// then 1's) the mean `V`, and then the mean `√V` (the spread of `V` in the pair). In
-        /// half precision (11 significant bits: a relative rounding of 2^-11, below the
-        /// igloo's own error).
-        halves: Arc<[f16]>,
-    },
-    /// Vector irradiance per colour channel.
-    Surface([Vec3; 3]),
-}
-
-impl Record {
-    fn bytes(&self) -> usize {
-        // Key, value and the map's control bytes, then the strand's bins.
-        const ENTRY: usize = std::mem::size_of::<(Key, Record)>() + 8;
-        ENTRY
-            + match self {
-                Record::Strand { halves, .. } => std::mem::size_of_val::<[f16]>(halves) + 16,
-                Record::Surface(_) => 0,
-            }
-    }
-}
-
 /// A bin of a strand record in the local frame: a run of adjacent faces of one ring.
 #[derive(Clone, Copy, Debug)]
 struct Bin {
@@ -247,9 +197,10 @@ pub struct CacheScratch {
     /// `radiance` times `bin_visibility`, for [`Cache::strand_light`].
     folded: Vec<Vec3>,
     stack: Vec<u32>,
+    /// The bytes of the records a lookup reads.
+    records: Vec<u8>,
 }
 
-const SHARDS: usize = 64;
 /// Spacings are rounded down to `2^level`; levels outside this range are clamped (refined
 /// levels go at most [`MAX_REFINE`] below).
 const LEVELS: std::ops::RangeInclusive<i32> = -40..=40;
@@ -329,9 +280,7 @@ pub struct Cache {
     face_bin: Vec<u32>,
     /// The solid angle of each pair of bins of a hemisphere (see [`Bin::pair`]).
     pairs: Vec<f32>,
-    shards: Vec<RwLock<HashMap<Key, Record>>>,
-    records: AtomicUsize,
-    bytes: AtomicUsize,
+    store: Store,
     lookups: AtomicU64,
     computed: AtomicU64,
     dropped: AtomicU64,
@@ -388,9 +337,7 @@ impl Cache {
             bins,
             face_bin,
             pairs,
-            shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
-            records: AtomicUsize::new(0),
-            bytes: AtomicUsize::new(0),
+            store: Store::new(config.max_bytes),
             lookups: AtomicU64::new(0),
             computed: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
@@ -399,9 +346,10 @@ impl Cache {
 
     /// What the cache holds now and how often it was asked.
     pub fn stats(&self) -> CacheStats {
+        let (records, bytes) = self.store.size();
         CacheStats {
-            records: self.records.load(Ordering::Relaxed),
-            bytes: self.bytes.load(Ordering::Relaxed),
+            records,
+            bytes,
             lookups: self.lookups.load(Ordering::Relaxed),
             computed: self.computed.load(Ordering::Relaxed),
             dropped: self.dropped.load(Ordering::Relaxed),
@@ -480,15 +428,13 @@ impl Cache {
             + 1.0 / 2048.0;
         let x = p / spacing;
         let base = x.floor();
-        let key = |corner: Vec3| Key::Lattice {
-            level: top as i8,
-            vertex: corner.to_array().map(|c| c as i32),
-        };
         let corner_record = |corner: Vec3, scratch: &mut CacheScratch| {
-            self.record(key(corner), scratch, |s| {
+            let key = Key::lattice(top, corner.to_array().map(|c| c as i32));
+            self.record(key, true, scratch, |s| {
                 self.representative(corner * spacing, spacing, s)
             })
         };
+        scratch.records.clear();
         // Where the cell's corners differ by more than `strand_contrast` (the surface of dense
         // hair, where light falls off within a strand's width), the sample's own strand; and
         // beyond the lattice's reach, where its vertices' coordinates would not fit their keys.
@@ -497,29 +443,27 @@ impl Cache {
             let mut seen = [0.0f32; 8];
             for (c, seen) in seen.iter_mut().enumerate() {
                 let o = Vec3::new((c & 1) as f32, (c >> 1 & 1) as f32, (c >> 2 & 1) as f32);
-                let Record::Strand { total, .. } = corner_record(base + o, scratch)? else {
-                    unreachable!("strand keys hold strand records")
-                };
-                *seen = total;
+                let at = corner_record(base + o, scratch)?;
+                *seen = total(&scratch.records[at..]);
             }
             contrasting(&seen, sc)
         };
-        let record = if own_strand {
+        let (at, point) = if own_strand {
             self.along(sample, top, xi.x, scratch)?
         } else {
             let corner = base + Vec3::select(xi.cmplt(x - base), Vec3::ONE, Vec3::ZERO);
-            corner_record(corner, scratch)?
+            let at = corner_record(corner, scratch)?;
+            (at, self.lattice_point(&scratch.records[at..]))
         };
-        let Record::Strand {
-            at, scale, halves, ..
-        } = &record
-        else {
-            unreachable!("strand keys hold strand records")
-        };
-        let frame = Frame::new(at.position, at.axis, self.opts.seed, self.opts.rotate_frame);
+        let frame = Frame::new(
+            point.position,
+            point.axis,
+            self.opts.seed,
+            self.opts.rotate_frame,
+        );
         // The bins lie about the record's axis. About another axis no two of them share an
         // angle from it: each is its own run, its sine integral taken at its direction.
-        let aligned = axis.dot(at.axis).abs() >= 1.0 - 1e-6;
+        let aligned = axis.dot(point.axis).abs() >= 1.0 - 1e-6;
         let runs = self.layout.rings().len() as u32;
         let per = self.bins.len() as u32;
         scratch.bins.clear();
@@ -543,21 +487,19 @@ impl Cache {
             }));
         }
         let n = scratch.bins.len();
-        let apart = if self.config.keep_visibility {
-            4 * self.pairs.len()
-        } else {
-            0
-        };
-        let (light, vis) = halves.split_at(halves.len() - apart);
-        let (vis, root) = vis.split_at(apart / 2);
+        let record = &scratch.records[at..];
+        let scale = f32_at(record, 0);
+        let channels = if record[8] == 1 { 1 } else { 3 };
+        let (light, rest) = record[STRAND_HEADER..].split_at(channels * n);
+        let cube = &*store::CUBE;
         scratch.radiance.clear();
-        if light.len() == n {
-            let grey = light.iter().map(|c| Vec3::splat(c.to_f32() * *scale));
+        if channels == 1 {
+            let grey = light.iter().map(|&c| Vec3::splat(cube.value(c) * scale));
             scratch.radiance.extend(grey);
         } else {
             let rgb = light
                 .chunks_exact(3)
-                .map(|c| Vec3::new(c[0].to_f32(), c[1].to_f32(), c[2].to_f32()) * *scale);
+                .map(|c| Vec3::new(cube.value(c[0]), cube.value(c[1]), cube.value(c[2])) * scale);
             scratch.radiance.extend(rgb);
         }
         scratch.bin_visibility.clear();
@@ -566,12 +508,14 @@ impl Cache {
             // Each bin takes its pair's visibility, and the light where nothing blocks it as
             // its own `V · L` over the pair's `V`: its light scattered once stays exact.
             let pairs = self.pairs.len();
+            let (mean, ratios) = rest.split_at(2 * pairs);
             for (i, l) in scratch.radiance.iter_mut().enumerate() {
                 let p = (i / per as usize) * pairs + self.bins[i % per as usize].pair as usize;
-                let v = vis[p].to_f32();
+                let v = store::LOG.value(mean[p]);
                 *l = if v > 0.0 { *l / v } else { Vec3::ZERO };
                 scratch.bin_visibility.push(v);
-                scratch.bin_root.push(root[p].to_f32());
+                let ratio = store::nibble_value(ratios[p / 2] >> (4 * (p % 2)) & 15);
+                scratch.bin_root.push((v * ratio).sqrt());
             }
         } else {
             scratch.bin_visibility.resize(n, 1.0);
@@ -586,14 +530,15 @@ impl Cache {
     /// the tip, where those two differ by more than [`CacheOptions::contrast`], it reads the
     /// records of half the spacing instead, down to [`CacheOptions::refine`] halvings: a
     /// strand's light changes fastest along it where it leaves the hair, and from the two
-    /// records around it alone a sample there comes out too bright.
+    /// records around it alone a sample there comes out too bright. Returns where the record
+    /// lies in `scratch.records`, and its point.
     fn along(
         &self,
         sample: &StrandSample,
         top: i32,
         xi: f32,
         scratch: &mut CacheScratch,
-    ) -> Result<Record, Error> {
+    ) -> Result<(usize, ShadingPoint), Error> {
         let i = sample.segment as usize;
         let (range, length) = self.strands.strand_of(i);
         let (strand, s) = self.strands.segments[i];
@@ -607,27 +552,25 @@ impl Cache {
                 0.0
             };
             let step = (x.floor() as u32).min(k - 1);
+            let point = |step: u32| {
+                self.strands
+                    .point_at(range.clone(), length * (step as f32 / k as f32))
+            };
             let record = |step: u32, scratch: &mut CacheScratch| {
-                let key = Key::Along {
-                    strand,
-                    level: level as i8,
-                    step,
-                };
-                self.record(key, scratch, |_| {
-                    self.strands
-                        .point_at(range.clone(), length * (step as f32 / k as f32))
-                })
+                let key = Key::along(strand, level, step);
+                let at = self.record(key, false, scratch, |_| point(step))?;
+                Ok::<_, Error>((at, point(step)))
             };
             let far = xi < x - step as f32;
             if step + 1 < k || level <= top - self.config.refine as i32 {
                 return record(step + u32::from(far), scratch);
             }
             let (near, tip) = (record(step, scratch)?, record(step + 1, scratch)?);
-            let total = |r: &Record| match r {
-                Record::Strand { total, .. } => *total,
-                Record::Surface(_) => unreachable!("strand keys hold strand records"),
-            };
-            if !contrasting(&[total(&near), total(&tip)], self.config.contrast) {
+            let r = &scratch.records;
+            if !contrasting(
+                &[total(&r[near.0..]), total(&r[tip.0..])],
+                self.config.contrast,
+            ) {
                 return Ok(if far { tip } else { near });
             }
             level -= 1;
@@ -644,6 +587,27 @@ impl Cache {
         let (strand, seg) = self.strands.segments[id as usize];
         let d = seg.p1 - seg.p0;
         ShadingPoint::strand(seg.p0 + d * u, d.normalize_or(Vec3::Y), Some(strand))
+    }
+
+    /// The point a lattice record was computed at, from its last bytes: position and axis
+    /// (`f32`) and its strand (`u32`).
+    fn lattice_point(&self, record: &[u8]) -> ShadingPoint {
+        let at = self.point_offset(record);
+        let v = |k: usize| Vec3::from_array([0, 1, 2].map(|c| f32_at(record, at + 12 * k + 4 * c)));
+        let strand = u32::from_le_bytes(record[at + 24..at + 28].try_into().expect("4 bytes"));
+        ShadingPoint::strand(v(0), v(1), Some(strand))
+    }
+
+    /// Where a strand record's point lies in its bytes (a lattice record's), after its values.
+    fn point_offset(&self, record: &[u8]) -> usize {
+        let n = 2 * self.bins.len();
+        let channels = if record[8] == 1 { 1 } else { 3 };
+        let apart = if self.config.keep_visibility {
+            3 * self.pairs.len()
+        } else {
+            0
+        };
+        STRAND_HEADER + channels * n + apart
     }
 
     /// The irradiance at a surface sample (per colour channel, for its shading normal),
@@ -706,19 +670,16 @@ impl Cache {
                 let q =
                     a + (b - a) * (ci as f32 / steps as f32) + (c - a) * (cj as f32 / steps as f32);
                 let q = q + g * (1e-4 * (1.0 + q.length()));
-                let key = Key::Surface {
-                    triangle: sample.triangle,
-                    level: level as i8,
-                    side,
-                    i: ci,
-                    j: cj,
-                };
-                let Record::Surface(r) =
-                    self.record(key, scratch, |_| ShadingPoint::surface(q, g))?
-                else {
-                    unreachable!("surface keys hold surface records")
-                };
-                let here = Vec3::new(n.dot(r[0]), n.dot(r[1]), n.dot(r[2])).max(Vec3::ZERO);
+                let key = Key::surface(sample.triangle, level, side, ci, cj);
+                scratch.records.clear();
+                self.record(key, false, scratch, |_| ShadingPoint::surface(q, g))?;
+                let r = &scratch.records;
+                let scale = f32_at(r, 0) / I16;
+                let value = |at: usize| i16::from_le_bytes([r[at], r[at + 1]]) as f32 * scale;
+                let channel =
+                    |c: usize| Vec3::from_array([0, 1, 2].map(|k| value(4 + 6 * c + 2 * k)));
+                let here = Vec3::new(n.dot(channel(0)), n.dot(channel(1)), n.dot(channel(2)));
+                let here = here.max(Vec3::ZERO);
                 seen[k] = here.element_sum();
                 // A weight a rounding below 0 (a sample on the cell's edge) counts as 0.
                 e += here * w.max(0.0);
@@ -731,43 +692,63 @@ impl Cache {
         }
     }
 
-    /// The record of `key`: found, or computed at `point()` (and kept within the budget).
+    /// Appends the bytes of `key`'s record to `scratch.records`, found or computed at
+    /// `point()` (and kept within the budget); returns where they start. `with_point` keeps
+    /// the point with the record (a lattice record's, which its key does not give).
     fn record(
         &self,
         key: Key,
+        with_point: bool,
         scratch: &mut CacheScratch,
         point: impl FnOnce(&mut CacheScratch) -> ShadingPoint,
-    ) -> Result<Record, Error> {
+    ) -> Result<usize, Error> {
         self.lookups.fetch_add(1, Ordering::Relaxed);
-        let shard = &self.shards[shard_of(&key)];
-        if let Some(r) = shard.read().unwrap_or_else(|e| e.into_inner()).get(&key) {
-            return Ok(r.clone());
+        let start = scratch.records.len();
+        if self.store.read(&key, &mut scratch.records) {
+            return Ok(start);
         }
         let point = point(scratch);
-        let record = self.compute(point, scratch)?;
+        let mut bytes = std::mem::take(&mut scratch.records);
+        let computed = self.compute(point, scratch, &mut bytes);
+        scratch.records = bytes;
+        computed?;
+        if with_point {
+            let r = &mut scratch.records;
+            for x in point
+                .position
+                .to_array()
+                .into_iter()
+                .chain(point.axis.to_array())
+            {
+                r.extend_from_slice(&x.to_le_bytes());
+            }
+            let strand = match point.kind {
+                PointKind::Strand { strand: Some(id) } => id,
+                _ => 0,
+            };
+            r.extend_from_slice(&strand.to_le_bytes());
+        }
         self.computed.fetch_add(1, Ordering::Relaxed);
-        let size = record.bytes();
-        if self.bytes.fetch_add(size, Ordering::Relaxed) + size > self.config.max_bytes {
-            self.bytes.fetch_sub(size, Ordering::Relaxed);
+        if !self.store.keep(key, &scratch.records[start..]) {
             self.dropped.fetch_add(1, Ordering::Relaxed);
-            return Ok(record);
         }
-        let mut map = shard.write().unwrap_or_else(|e| e.into_inner());
-        // Another thread may have computed the same record meanwhile: the same values.
-        match map.entry(key) {
-            std::collections::hash_map::Entry::Occupied(_) => {
-                self.bytes.fetch_sub(size, Ordering::Relaxed);
-            }
-            std::collections::hash_map::Entry::Vacant(v) => {
-                v.insert(record.clone());
-                self.records.fetch_add(1, Ordering::Relaxed);
-            }
-        }
-        Ok(record)
+        Ok(start)
     }
 
-    /// Visibility times incident light at `point`, reduced to a record.
-    fn compute(&self, point: ShadingPoint, s: &mut CacheScratch) -> Result<Record, Error> {
+    /// Visibility times incident light at `point`, reduced to a record's bytes, appended to
+    /// `out`: for a surface the vector irradiance per colour channel (9 values over their
+    /// largest magnitude, the scale, as `i16` of [`I16`], after the scale as `f32`); for a strand
+    /// (see [`STRAND_HEADER`]) its scale, its total and whether it is grey, then per bin the
+    /// mean `V · L` over the scale (RGB, or one value where every bin is grey: white light),
+    /// and with [`CacheOptions::keep_visibility`] per pair of bins the mean `V`, then the
+    /// ratio `(mean √V)² / mean V` (in `[0, 1]`: 1 where the pair's faces are all one
+    /// value), hemisphere 0's then 1's. The codes are [`store`]'s.
+    fn compute(
+        &self,
+        point: ShadingPoint,
+        s: &mut CacheScratch,
+        out: &mut Vec<u8>,
+    ) -> Result<(), Error> {
         let n = self.layout.face_count() * point.hemispheres();
         s.visibility.resize(n, 0.0);
         s.incident.resize(n, Vec3::ZERO);
@@ -781,7 +762,7 @@ impl Cache {
         self.lighting
             .incident(&self.layout, point, &self.opts, &mut s.incident)?;
         face_directions_into(&self.layout, point, &self.opts, &mut s.faces);
-        Ok(if point.hemispheres() == 1 {
+        if point.hemispheres() == 1 {
             if self.config.hair_forward != Vec3::ZERO {
                 let forward = self.config.hair_forward;
                 light_through_hair(&mut s.visibility[..n], &mut s.incident[..n], forward);
@@ -794,53 +775,100 @@ impl Cache {
                     *e += f.vector_integral * l;
                 }
             }
-            Record::Surface(e)
-        } else {
-            let lit = s.faces.iter().zip(&s.visibility).zip(&s.incident);
-            let per = self.bins.len();
-            let f = self.layout.face_count();
-            // Per bin `Σ V L ω`; with the visibility apart, per pair of bins `Σ V ω` and
-            // `Σ √V ω`.
-            let keep = self.config.keep_visibility;
-            let pairs = if keep { self.pairs.len() } else { 0 };
-            let mut light = vec![Vec3::ZERO; 2 * per];
-            let mut sums = vec![(0.0f32, 0.0f32); 2 * pairs];
-            for (i, ((face, &v), &l)) in lit.enumerate() {
-                let (h, b) = (i / f, self.face_bin[i % f] as usize);
-                light[h * per + b] += l * (v * face.solid_angle);
-                if keep {
-                    let p = &mut sums[h * pairs + self.bins[b].pair as usize];
-                    p.0 += v * face.solid_angle;
-                    p.1 += v.max(0.0).sqrt() * face.solid_angle;
-                }
+            // Over the largest component, in 16 bits.
+            let largest = e.iter().map(|e| e.abs().max_element()).fold(0.0, f32::max);
+            let scale = if largest > 0.0 { largest } else { 1.0 };
+            out.extend(scale.to_le_bytes());
+            let values = e.iter().flat_map(|e| (*e / scale * I16).to_array());
+            out.extend(values.flat_map(|x| (x.round() as i16).to_le_bytes()));
+            return Ok(());
+        }
+        let lit = s.faces.iter().zip(&s.visibility).zip(&s.incident);
+        let per = self.bins.len();
+        let f = self.layout.face_count();
+        // Per bin `Σ V L ω`; with the visibility apart, per pair of bins `Σ V ω` and
+        // `Σ √V ω`.
+        let keep = self.config.keep_visibility;
+        let pairs = if keep { self.pairs.len() } else { 0 };
+        let mut light = vec![Vec3::ZERO; 2 * per];
+        let mut sums = vec![(0.0f32, 0.0f32); 2 * pairs];
+        for (i, ((face, &v), &l)) in lit.enumerate() {
+            let (h, b) = (i / f, self.face_bin[i % f] as usize);
+            light[h * per + b] += l * (v * face.solid_angle);
+            if keep {
+                let p = &mut sums[h * pairs + self.bins[b].pair as usize];
+                p.0 += v * face.solid_angle;
+                p.1 += v.max(0.0).sqrt() * face.solid_angle;
             }
-            let total = light.iter().map(|b| b.element_sum()).sum();
-            // Per bin the mean `V · L`, per pair the means of `V` and of `√V`.
-            for (i, b) in light.iter_mut().enumerate() {
-                *b /= self.bins[i % per].solid_angle;
-            }
+        }
+        let total: f32 = light.iter().map(|b| b.element_sum()).sum();
+        // Per bin the mean `V · L`, relative to the brightest value.
+        for (i, b) in light.iter_mut().enumerate() {
+            *b /= self.bins[i % per].solid_angle;
+        }
+        let brightest = light.iter().map(|b| b.max_element()).fold(0.0, f32::max);
+        let scale = if brightest > 0.0 { brightest } else { 1.0 };
+        // Under white light every bin is grey: one channel.
+        let grey = light.iter().all(|b| b.x == b.y && b.y == b.z);
+        out.extend(scale.to_le_bytes());
+        out.extend(total.to_le_bytes());
+        out.push(grey as u8);
+        // Each value rounded up or down by a hash of the record's point and its place in it.
+        let seed = hash::hash_point(point.position, point.axis.x.to_bits());
+        let odds = |i: usize| hash::unit_float(hash::hash2(seed, i as u32));
+        let channels = if grey { 1 } else { 3 };
+        let values = light
+            .iter()
+            .flat_map(|b| (*b / scale).to_array().into_iter().take(channels));
+        out.extend(
+            values
+                .enumerate()
+                .map(|(i, x)| store::CUBE.code(x, odds(i))),
+        );
+        if keep {
+            // Per pair the means of `V` and of `√V`: the mean `V` on the logarithmic scale
+            // (never 0 where it is not: a bin's light where nothing blocks it is its `V · L`
+            // over it), and the spread as the ratio, in 4 bits, two pairs a byte.
+            let first = channels * light.len();
             let mean = |(i, s): (usize, f32)| (s / self.pairs[i % pairs]).min(1.0);
-            let vis = (sums.iter().map(|s| s.0).enumerate().map(mean))
-                .chain(sums.iter().map(|s| s.1).enumerate().map(mean));
-            // Relative to the brightest value, so that no light overflows half precision.
-            let brightest = light.iter().map(|b| b.max_element()).fold(0.0, f32::max);
-            let scale = if brightest > 0.0 { brightest } else { 1.0 };
-            // Under white light every bin is grey: one channel.
-            let grey = light.iter().all(|b| b.x == b.y && b.y == b.z);
-            let lights = light.iter().flat_map(|b| {
-                let b = *b / scale;
-                let channels = if grey { 1 } else { 3 };
-                b.to_array().into_iter().take(channels)
-            });
-            let halves: Arc<[f16]> = lights.chain(vis).map(f16::from_f32).collect();
-            Record::Strand {
-                at: point,
-                scale,
-                total,
-                halves,
-            }
-        })
+            let means: Vec<f32> = sums.iter().map(|s| s.0).enumerate().map(mean).collect();
+            out.extend(means.iter().enumerate().map(|(i, &m)| {
+                match store::LOG.code(m, odds(first + i)) {
+                    0 if m > 0.0 => 1,
+                    q => q,
+                }
+            }));
+            let roots = sums.iter().map(|s| s.1).enumerate().map(mean);
+            let ratios: Vec<u8> = (means.iter().zip(roots).enumerate())
+                .map(|(i, (&m, r))| {
+                    let ratio = if m > 0.0 { r * r / m } else { 1.0 };
+                    store::nibble_code(ratio, odds(first + means.len() + i))
+                })
+                .collect();
+            out.extend(
+                ratios
+                    .chunks(2)
+                    .map(|c| c[0] | c.get(1).map_or(0, |q| q << 4)),
+            );
+        }
+        Ok(())
     }
+}
+
+/// What 1 is in a surface record's 16-bit values.
+const I16: f32 = 32767.0;
+
+/// A strand record's header: its scale (`f32`), its total (`f32`), whether it is grey (a byte).
+const STRAND_HEADER: usize = 9;
+
+/// The `f32` at byte `at` of a record.
+fn f32_at(record: &[u8], at: usize) -> f32 {
+    f32::from_le_bytes(record[at..at + 4].try_into().expect("4 bytes"))
+}
+
+/// The light a strand record receives in all, `Σ V (r + g + b) ω` over its faces.
+fn total(record: &[u8]) -> f32 {
+    f32_at(record, 4)
 }
 
 /// A spacing's power-of-two level (the spacing rounded down is `2^level`), and the spacing.
@@ -898,18 +926,6 @@ fn contrasting(seen: &[f32], contrast: f32) -> bool {
 /// Intervals of at most `spacing` over `length` (at least one, at most [`MAX_STEPS`]).
 fn steps(length: f32, spacing: f32) -> u32 {
     ((length / spacing).ceil() as u32).clamp(1, MAX_STEPS)
-}
-
-fn shard_of(key: &Key) -> usize {
-    let (a, b) = match *key {
-        Key::Lattice {
-            vertex: [x, y, z], ..
-        } => ((x as u32 as u64) << 32 | y as u32 as u64, z as u32 as u64),
-        Key::Along { strand, step, .. } => (strand as u64, step as u64),
-        Key::Surface { triangle, i, j, .. } => (triangle, (i as u64) << 32 | j as u64),
-    };
-    let h = (a ^ b.rotate_left(29)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    (h >> 58) as usize % SHARDS
 }
 
 /// The bins of a strand record: each ring's faces merged into at most `per_ring` runs, and

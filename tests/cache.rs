@@ -858,3 +858,52 @@ fn surface_records_receive_what_the_hair_passes_forward() {
     );
     assert!(bad.is_err());
 }
+
+#[test]
+fn samples_between_records_that_differ_blend_them() {
+    // Along a strand a sample reads one of the two records it lies between, picked by its
+    // weight: over many samples, the blend of the two, but the answer jumps from sample to
+    // sample. With `strand_blend` 0 it shades both and blends them: the same mean along the
+    // strand, without the jumps.
+    let s = setup();
+    let wo = Vec3::new(0.1, 0.3, 1.0).normalize();
+    let pick = cache(&s, CacheOptions::default());
+    let blend = cache(
+        &s,
+        CacheOptions {
+            strand_blend: 0.0,
+            ..Default::default()
+        },
+    );
+    let mut scratch = CacheScratch::default();
+    let material = kajiya_kay();
+    let (mut jumps, mut mean) = ([0.0f32; 2], [0.0f32; 2]);
+    let n = 400;
+    for segment in (0..s.strands.len() as u32).step_by(97) {
+        for (k, cache) in [&pick, &blend].into_iter().enumerate() {
+            let mut last: Option<f32> = None;
+            for i in 0..n {
+                let sample = StrandSample {
+                    segment,
+                    u: (i as f32 + 0.5) / n as f32,
+                    spacing: 0.02,
+                };
+                let l = cache
+                    .shade_strand(&sample, &material, wo, &mut scratch)
+                    .unwrap()
+                    .element_sum();
+                if let Some(last) = last {
+                    jumps[k] += (l - last).abs();
+                }
+                mean[k] += l / n as f32;
+                last = Some(l);
+            }
+        }
+    }
+    eprintln!(
+        "picked: jumps {} mean {}; blended: {} {}",
+        jumps[0], mean[0], jumps[1], mean[1]
+    );
+    assert!(jumps[1] < 0.2 * jumps[0], "{jumps:?}");
+    assert!((mean[1] - mean[0]).abs() <= 0.01 * mean[0], "{mean:?}");
+}

@@ -485,8 +485,15 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
 /// and 16 spp, against converged Embree images: under AO mean error 0.0015 per pixel in 8.8 s,
 /// against 0.0012 for a query per sample in 48 s; under the area light 0.0055 in 13.1 s
 /// against 0.0052 in 55 s. On the strand lattice 2 footprints gave 0.0015 in 2.3x the time of
-/// 4, 6 the error of 4; 8 footprints on surfaces gave 0.0018.
+/// 4, 6 the error of 4; 8 footprints on surfaces gave 0.0018. At 120x90, 16 spp, along the
+/// strands and blending where records differ: 2 footprints gave the built-in ball under AO
+/// 0.0014 against 0.0015 at 4 (a query per sample 0.00125), in 1.4 times the time under the
+/// area light and, at 720x486, 1.8 times the memory.
 const CACHE_SPACING_PIXELS: f32 = 4.0;
+
+/// Under AO and Kajiya-Kay hair a strand sample blends the two records it lies between where
+/// they differ by more than this ([`CacheOptions::strand_blend`]).
+const STRAND_BLEND: f32 = 0.05;
 
 /// Everything a render thread reads.
 struct Renderer {
@@ -628,6 +635,13 @@ impl Renderer {
                     hair_forward: hair_forward.unwrap_or(Vec3::ZERO),
                     // Only a fiber's light between fibers needs the visibility apart.
                     keep_visibility: hair_forward.is_some(),
+                    // Blending two records shades a sample twice: worth it where the
+                    // shading is cheap (the fiber's is not: 720x486, 16 spp, area light,
+                    // 97 s instead of 68 for no less error).
+                    strand_blend: match args.lighting == LightingChoice::Ao || args.kajiya_kay {
+                        true => STRAND_BLEND,
+                        false => f32::INFINITY,
+                    },
                     ..CacheOptions::default()
                 }),
             pixel_angle,

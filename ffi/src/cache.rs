@@ -191,7 +191,9 @@ fn with_scratch<T>(f: impl FnOnce(&mut CacheScratch) -> T) -> T {
     with_local(&SCRATCH, f)
 }
 
-/// The radiance a strand sample sends toward the eye, from the cache.
+/// The radiance a strand sample sends toward the eye, from the cache: from one of the two
+/// records along its strand that it lies between, picked by a hash of the sample with the
+/// weight of where it lies (over a pixel's samples the two blend).
 ///
 /// - `segment`: the segment the sample lies on, numbered across the scene's strands in the
 ///   order given to `igloo_scene_new` (strand 0's segments root to tip, then strand 1's; a

@@ -92,6 +92,19 @@ pub struct CacheOptions {
     /// times that along the strands. No threshold told the two apart (0.3 to 0.85 fell back
     /// on fur nearly everywhere, and let straight.hair's error rise at 0.7).
     pub strand_contrast: f32,
+    /// Where the two records along its strand that a strand sample lies between differ by
+    /// more than this fraction of the brighter, it shades both and blends them by its weight;
+    /// elsewhere it reads one, picked by a hash of the sample with its weight, which over a
+    /// pixel's samples blends the two as well, at the cost of one shading a sample.
+    /// `f32::INFINITY` (the default) always picks and reads only the picked record. Blending
+    /// removes the picks' part of the error at the cost of a second shading: at 120x90 and 16
+    /// spp against converged Embree images, 0.05 took the built-in ball's error under AO from
+    /// 0.0016 to 0.0015 (a query per sample: 0.00125) and straight.hair's from 0.00097 to
+    /// 0.00090 (0.00074), for 4% and 12% more time; 0 (blend always) gave the same, 0.15 half
+    /// the gain. With the fiber, whose error there is the igloo's own (under the area light
+    /// 0.0055, a query per sample 0.0051), it changed nothing, and its shading is costly:
+    /// 720x486 at 16 spp under the area light took 97 s instead of 68.
+    pub strand_blend: f32,
     /// What the hair's fibers pass on forward of the light they meet, per colour channel
     /// ([`crate::Fiber::mean_albedos`]'s first): surface records receive each face's light
     /// through the hair as [`crate::shading::light_through_hair`] gives it. 0 (the default):
@@ -119,6 +132,7 @@ impl Default for CacheOptions {
             contrast: 0.2,
             refine: 2,
             strand_contrast: 0.0,
+            strand_blend: f32::INFINITY,
             hair_forward: Vec3::ZERO,
             keep_visibility: true,
         }
@@ -312,10 +326,10 @@ impl Cache {
                 "cache: hair_forward must be in [0, 1] in every channel, got {f}"
             )));
         }
-        if !(config.strand_contrast >= 0.0) {
+        if !(config.strand_contrast >= 0.0 && config.strand_blend >= 0.0) {
             return Err(Error::invalid(format!(
-                "cache: strand_contrast must be at least 0, got {}",
-                config.strand_contrast
+                "cache: strand_contrast and strand_blend must be at least 0, got {} and {}",
+                config.strand_contrast, config.strand_blend
             )));
         }
         lighting.validate()?;
@@ -357,8 +371,10 @@ impl Cache {
     }
 
     /// Radiance toward `wo` (unit, away from the strand) from a strand sample of `material`,
-    /// from one record, along its strand or on the lattice (see the module), picked by a hash
-    /// of the sample (the same sample, the same record).
+    /// from its records, along its strand or on the lattice (see the module): along its
+    /// strand the two it lies between blended by its weight where they differ by more than
+    /// [`CacheOptions::strand_blend`], and elsewhere one of them, picked by a hash of the
+    /// sample (the same sample, the same record).
     pub fn shade_strand(
         &self,
         sample: &StrandSample,
@@ -366,14 +382,24 @@ impl Cache {
         wo: Vec3,
         scratch: &mut CacheScratch,
     ) -> Result<Vec3, Error> {
-        let axis = self.strand_bins(sample, scratch)?;
-        let s = &*scratch;
-        let (vis, root) = (&s.bin_visibility, Some(&s.bin_root[..]));
-        Ok(material.shade_spread(axis, wo, &s.bins, vis, root, &s.radiance))
+        let (axis, read) = self.strand_records(sample, scratch)?;
+        let shade = |(at, point): (usize, ShadingPoint), scratch: &mut CacheScratch| {
+            self.strand_bins(at, point, axis, scratch);
+            let s = &*scratch;
+            let (vis, root) = (&s.bin_visibility, Some(&s.bin_root[..]));
+            material.shade_spread(axis, wo, &s.bins, vis, root, &s.radiance)
+        };
+        Ok(match read {
+            Read::One(r) => shade(r, scratch),
+            Read::Two { near, far, w, .. } => {
+                shade(near, scratch) * (1.0 - w) + shade(far, scratch) * w
+            }
+        })
     }
 
     /// The light at a strand sample, for hosts that shade strands themselves: the bins of the
-    /// record it reads (as [`Cache::shade_strand`] would), as faces in world space about the
+    /// record it reads (as [`Cache::shade_strand`] would where it reads one; where it blends
+    /// two, one of them picked by the sample's weight), as faces in world space about the
     /// sample's tangent, and the mean `V · L` through each (the visibility folded in).
     /// [`Material::shade`] over them, with a visibility of 1 each, is `shade_strand`'s answer
     /// for a material that scatters once (not for a fiber's light between fibers, which
@@ -383,7 +409,9 @@ impl Cache {
         sample: &StrandSample,
         scratch: &'s mut CacheScratch,
     ) -> Result<(&'s [WorldFace], &'s [Vec3]), Error> {
-        self.strand_bins(sample, scratch)?;
+        let (axis, read) = self.strand_records(sample, scratch)?;
+        let (at, point) = read.picked();
+        self.strand_bins(at, point, axis, scratch);
         let s = &mut *scratch;
         s.folded.clear();
         let lit = s.radiance.iter().zip(&s.bin_visibility);
@@ -396,13 +424,12 @@ impl Cache {
         2 * self.bins.len()
     }
 
-    /// Fill `scratch.bins` and `scratch.radiance` from the record a strand sample reads, about
-    /// the sample's tangent; returns that tangent.
-    fn strand_bins(
+    /// The records a strand sample reads, in `scratch.records`, and the sample's tangent.
+    fn strand_records(
         &self,
         sample: &StrandSample,
         scratch: &mut CacheScratch,
-    ) -> Result<Vec3, Error> {
+    ) -> Result<(Vec3, Read), Error> {
         let i = sample.segment as usize;
         if i >= self.strands.segments.len() || !sample.u.is_finite() {
             return Err(Error::invalid(format!(
@@ -448,13 +475,19 @@ impl Cache {
             }
             contrasting(&seen, sc)
         };
-        let (at, point) = if own_strand {
+        let read = if own_strand {
             self.along(sample, top, xi.x, scratch)?
         } else {
             let corner = base + Vec3::select(xi.cmplt(x - base), Vec3::ONE, Vec3::ZERO);
             let at = corner_record(corner, scratch)?;
-            (at, self.lattice_point(&scratch.records[at..]))
+            Read::One((at, self.lattice_point(&scratch.records[at..])))
         };
+        Ok((axis, read))
+    }
+
+    /// Fill `scratch.bins`, `radiance`, `bin_visibility` and `bin_root` from the record at
+    /// `at` in `scratch.records`, computed at `point`, about a sample's tangent `axis`.
+    fn strand_bins(&self, at: usize, point: ShadingPoint, axis: Vec3, scratch: &mut CacheScratch) {
         let frame = Frame::new(
             point.position,
             point.axis,
@@ -521,7 +554,6 @@ impl Cache {
             scratch.bin_visibility.resize(n, 1.0);
             scratch.bin_root.resize(n, 1.0);
         }
-        Ok(axis)
     }
 
     /// The record along a strand sample's own strand: records `k + 1` evenly spaced by arc
@@ -530,15 +562,15 @@ impl Cache {
     /// the tip, where those two differ by more than [`CacheOptions::contrast`], it reads the
     /// records of half the spacing instead, down to [`CacheOptions::refine`] halvings: a
     /// strand's light changes fastest along it where it leaves the hair, and from the two
-    /// records around it alone a sample there comes out too bright. Returns where the record
-    /// lies in `scratch.records`, and its point.
+    /// records around it alone a sample there comes out too bright. Where the two it reads
+    /// between differ by more than [`CacheOptions::strand_blend`], it reads both, to blend.
     fn along(
         &self,
         sample: &StrandSample,
         top: i32,
         xi: f32,
         scratch: &mut CacheScratch,
-    ) -> Result<(usize, ShadingPoint), Error> {
+    ) -> Result<Read, Error> {
         let i = sample.segment as usize;
         let (range, length) = self.strands.strand_of(i);
         let (strand, s) = self.strands.segments[i];
@@ -561,17 +593,21 @@ impl Cache {
                 let at = self.record(key, false, scratch, |_| point(step))?;
                 Ok::<_, Error>((at, point(step)))
             };
-            let far = xi < x - step as f32;
-            if step + 1 < k || level <= top - self.config.refine as i32 {
-                return record(step + u32::from(far), scratch);
+            let w = x - step as f32;
+            let blend = self.config.strand_blend;
+            let last = step + 1 == k && level > top - self.config.refine as i32;
+            if !last && !blend.is_finite() {
+                return Ok(Read::One(record(step + u32::from(xi < w), scratch)?));
             }
-            let (near, tip) = (record(step, scratch)?, record(step + 1, scratch)?);
+            let (near, far) = (record(step, scratch)?, record(step + 1, scratch)?);
             let r = &scratch.records;
-            if !contrasting(
-                &[total(&r[near.0..]), total(&r[tip.0..])],
-                self.config.contrast,
-            ) {
-                return Ok(if far { tip } else { near });
+            let totals = [total(&r[near.0..]), total(&r[far.0..])];
+            if !last || !contrasting(&totals, self.config.contrast) {
+                let two = Read::Two { near, far, w, xi };
+                return Ok(match contrasting(&totals, blend) {
+                    true => two,
+                    false => Read::One(two.picked()),
+                });
             }
             level -= 1;
         }
@@ -857,6 +893,33 @@ impl Cache {
 
 /// What 1 is in a surface record's 16-bit values.
 const I16: f32 = 32767.0;
+
+/// The records a strand sample reads (where each lies in `CacheScratch::records`, and its
+/// point): one, or two to blend with the second's weight.
+#[derive(Clone, Copy)]
+enum Read {
+    One((usize, ShadingPoint)),
+    Two {
+        near: (usize, ShadingPoint),
+        far: (usize, ShadingPoint),
+        /// The far one's weight, and the sample's hashed uniform that picks one by it.
+        w: f32,
+        xi: f32,
+    },
+}
+
+impl Read {
+    /// The one record, or one of the two picked by its weight (as without blending).
+    fn picked(self) -> (usize, ShadingPoint) {
+        match self {
+            Read::One(r) => r,
+            Read::Two { near, far, w, xi } => match xi < w {
+                true => far,
+                false => near,
+            },
+        }
+    }
+}
 
 /// A strand record's header: its scale (`f32`), its total (`f32`), whether it is grey (a byte).
 const STRAND_HEADER: usize = 9;

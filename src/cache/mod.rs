@@ -9,7 +9,8 @@
 //!   length from root to tip with `k = ⌈length / spacing⌉`, each on the segment it falls on and
 //!   with that segment's tangent; a sample reads one of the two it lies between, picked with
 //!   its weight by a hash of the sample, so that over a pixel's samples the two blend (before
-//!   the tip, where the two differ, from records of a finer spacing). With
+//!   the tip, where the two differ, from records of a finer spacing), or with
+//!   [`CacheOptions::strand_blend`] shades both and blends them where they differ. With
 //!   [`CacheOptions::strand_contrast`] above 0 strand records lie first on a world-space lattice
 //!   shared by all strands: a record at a vertex is the answer at the strand point nearest it,
 //!   and a sample reads one corner of its lattice cell, picked by the corner's trilinear
@@ -36,7 +37,7 @@
 //! primitive's distance), rounded down to a power of two so that samples at similar footprints
 //! share records.
 //!
-//! Records are kept compact ([`store`]): a strand record's values in 8 bits each (4 for the
+//! Records are kept compact (the `store` module): a strand record's values in 8 bits each (4 for the
 //! spread of `V`), rounded up or down at random with the odds that keep each in expectation,
 //! about 290 bytes at the default 256 faces and 8 bins a ring under white light; a surface
 //! record in 24. Memory is bounded by [`CacheOptions::max_bytes`]: past it, records are

@@ -907,3 +907,43 @@ fn samples_between_records_that_differ_blend_them() {
     assert!(jumps[1] < 0.2 * jumps[0], "{jumps:?}");
     assert!((mean[1] - mean[0]).abs() <= 0.01 * mean[0], "{mean:?}");
 }
+
+#[test]
+fn strands_refine_where_their_records_differ() {
+    // With `strand_refine`, a sample in any interval whose two records differ reads records
+    // of a finer spacing there, as before a strand's tip: nearer the per-sample query, from
+    // more records.
+    let s = setup();
+    let wo = Vec3::new(0.1, 0.3, 1.0).normalize();
+    let (strands, _) = samples(&s);
+    let error = |strand_refine: f32| {
+        let cache = cache(
+            &s,
+            CacheOptions {
+                strand_refine,
+                strand_blend: 0.0,
+                ..Default::default()
+            },
+        );
+        let (sum, count) = strands[..600]
+            .par_iter()
+            .map_init(CacheScratch::default, |sc, x| {
+                let (strand, seg) = s.strands[x.segment as usize];
+                let point = ShadingPoint::strand(
+                    seg.p0 + (seg.p1 - seg.p0) * x.u,
+                    (seg.p1 - seg.p0).normalize(),
+                    Some(strand),
+                );
+                let want = per_sample(&s, point, &kajiya_kay(), wo);
+                let sample = StrandSample { spacing: 0.4, ..*x };
+                let got = cache.shade_strand(&sample, &kajiya_kay(), wo, sc).unwrap();
+                ((got - want).abs().element_sum() / 3.0, 1)
+            })
+            .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        (sum / count as f32, cache.stats().records)
+    };
+    let ((coarse, few), (fine, many)) = (error(f32::INFINITY), error(0.05));
+    eprintln!("mean abs difference: {coarse:.5} ({few} records), refined {fine:.5} ({many})");
+    assert!(fine < 0.7 * coarse, "refined {fine}, not {coarse}");
+    assert!(many > few);
+}

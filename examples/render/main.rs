@@ -492,8 +492,11 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
 const CACHE_SPACING_PIXELS: f32 = 4.0;
 
 /// Under AO and Kajiya-Kay hair a strand sample blends the two records it lies between where
-/// they differ by more than this ([`CacheOptions::strand_blend`]).
+/// they differ by more than this ([`CacheOptions::strand_blend`]), and reads records of half
+/// the spacing where they differ by more than `STRAND_REFINE`
+/// ([`CacheOptions::strand_refine`]).
 const STRAND_BLEND: f32 = 0.05;
+const STRAND_REFINE: f32 = 0.4;
 
 /// Everything a render thread reads.
 struct Renderer {
@@ -587,6 +590,8 @@ impl Renderer {
         if args.density.is_some() {
             scene = scene.with_density(DENSITY_RESOLUTION);
         }
+        // Hair whose shading is cheap next to its records' queries (AO, Kajiya-Kay).
+        let spacing_bound = args.lighting == LightingChoice::Ao || args.kajiya_kay;
         // The hair's fiber for the light it passes on to surfaces: that of its mean colour.
         let hair_forward = (args.multiple_scattering
             && !args.kajiya_kay
@@ -635,12 +640,19 @@ impl Renderer {
                     hair_forward: hair_forward.unwrap_or(Vec3::ZERO),
                     // Only a fiber's light between fibers needs the visibility apart.
                     keep_visibility: hair_forward.is_some(),
-                    // Blending two records shades a sample twice: worth it where the
-                    // shading is cheap (the fiber's is not: 720x486, 16 spp, area light,
-                    // 97 s instead of 68 for no less error).
-                    strand_blend: match args.lighting == LightingChoice::Ao || args.kajiya_kay {
-                        true => STRAND_BLEND,
-                        false => f32::INFINITY,
+                    // Where the cache's spacing, not the igloo, makes the error (AO and
+                    // Kajiya-Kay hair): blending two records, which shades a sample twice
+                    // (the fiber's costs: 720x486, 16 spp, area light, 97 s instead of 68
+                    // for no less error), and refining along strands where records differ.
+                    strand_blend: if spacing_bound {
+                        STRAND_BLEND
+                    } else {
+                        f32::INFINITY
+                    },
+                    strand_refine: if spacing_bound {
+                        STRAND_REFINE
+                    } else {
+                        f32::INFINITY
                     },
                     ..CacheOptions::default()
                 }),

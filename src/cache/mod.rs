@@ -106,6 +106,18 @@ pub struct CacheOptions {
     /// 0.0055, a query per sample 0.0051), it changed nothing, and its shading is costly:
     /// 720x486 at 16 spp under the area light took 97 s instead of 68.
     pub strand_blend: f32,
+    /// Where the two records of an interval along a strand before its last differ by more
+    /// than this fraction of the brighter, a sample in it reads records of half the spacing
+    /// instead, down to `refine` halvings, as one in the last interval does where they differ
+    /// by more than `contrast`. `f32::INFINITY` (the default) refines only the last interval.
+    /// Along a strand the light varies within a record's spacing where the strand passes
+    /// others: at 120x90 and 16 spp under AO, with `strand_blend` 0.05, 0.4 took
+    /// straight.hair's error from 0.00090 to 0.00081 (a query per sample 0.00074) for 23% more
+    /// time and 37% more memory, and the built-in ball's from 0.00151 to 0.00149 (0.00125) in
+    /// the same time; 0.2 gave 0.00080 and 0.00146 for 60% and 40% more time, 0.6 0.00082 and
+    /// no change. Under the area light with the fiber, where the error is the igloo's own, it
+    /// changed nothing and took 8% (0.6) to 20% (0.4) more time.
+    pub strand_refine: f32,
     /// What the hair's fibers pass on forward of the light they meet, per colour channel
     /// ([`crate::Fiber::mean_albedos`]'s first): surface records receive each face's light
     /// through the hair as [`crate::shading::light_through_hair`] gives it. 0 (the default):
@@ -134,6 +146,7 @@ impl Default for CacheOptions {
             refine: 2,
             strand_contrast: 0.0,
             strand_blend: f32::INFINITY,
+            strand_refine: f32::INFINITY,
             hair_forward: Vec3::ZERO,
             keep_visibility: true,
         }
@@ -327,10 +340,15 @@ impl Cache {
                 "cache: hair_forward must be in [0, 1] in every channel, got {f}"
             )));
         }
-        if !(config.strand_contrast >= 0.0 && config.strand_blend >= 0.0) {
+        let strand = [
+            config.strand_contrast,
+            config.strand_blend,
+            config.strand_refine,
+        ];
+        if !strand.iter().all(|&c| c >= 0.0) {
             return Err(Error::invalid(format!(
-                "cache: strand_contrast and strand_blend must be at least 0, got {} and {}",
-                config.strand_contrast, config.strand_blend
+                "cache: strand_contrast, strand_blend and strand_refine must be at least 0, \
+                 got {strand:?}"
             )));
         }
         lighting.validate()?;
@@ -563,8 +581,9 @@ impl Cache {
     /// the tip, where those two differ by more than [`CacheOptions::contrast`], it reads the
     /// records of half the spacing instead, down to [`CacheOptions::refine`] halvings: a
     /// strand's light changes fastest along it where it leaves the hair, and from the two
-    /// records around it alone a sample there comes out too bright. Where the two it reads
-    /// between differ by more than [`CacheOptions::strand_blend`], it reads both, to blend.
+    /// records around it alone a sample there comes out too bright (and in any interval with
+    /// [`CacheOptions::strand_refine`]). Where the two it reads between differ by more than
+    /// [`CacheOptions::strand_blend`], it reads both, to blend.
     fn along(
         &self,
         sample: &StrandSample,
@@ -596,14 +615,18 @@ impl Cache {
             };
             let w = x - step as f32;
             let blend = self.config.strand_blend;
-            let last = step + 1 == k && level > top - self.config.refine as i32;
-            if !last && !blend.is_finite() {
+            let contrast = match step + 1 == k {
+                true => self.config.contrast,
+                false => self.config.strand_refine,
+            };
+            let refines = contrast.is_finite() && level > top - self.config.refine as i32;
+            if !refines && !blend.is_finite() {
                 return Ok(Read::One(record(step + u32::from(xi < w), scratch)?));
             }
             let (near, far) = (record(step, scratch)?, record(step + 1, scratch)?);
             let r = &scratch.records;
             let totals = [total(&r[near.0..]), total(&r[far.0..])];
-            if !last || !contrasting(&totals, self.config.contrast) {
+            if !refines || !contrasting(&totals, contrast) {
                 let two = Read::Two { near, far, w, xi };
                 return Ok(match contrasting(&totals, blend) {
                     true => two,

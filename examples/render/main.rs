@@ -590,7 +590,11 @@ impl Renderer {
         if args.density.is_some() {
             scene = scene.with_density(DENSITY_RESOLUTION);
         }
-        // Hair whose shading is cheap next to its records' queries (AO, Kajiya-Kay).
+        // Under AO and Kajiya-Kay hair the cache's error is mostly its records' spacing along
+        // strands, and shading a sample is cheap: there strand samples blend their two records
+        // and refine where records differ. The fiber gained nothing from either (under the
+        // area light its error is the igloo's own), and blending, which shades a sample twice,
+        // took 720x486 at 16 spp from 68 s to 97 s.
         let spacing_bound = args.lighting == LightingChoice::Ao || args.kajiya_kay;
         // The hair's fiber for the light it passes on to surfaces: that of its mean colour.
         let hair_forward = (args.multiple_scattering
@@ -640,10 +644,6 @@ impl Renderer {
                     hair_forward: hair_forward.unwrap_or(Vec3::ZERO),
                     // Only a fiber's light between fibers needs the visibility apart.
                     keep_visibility: hair_forward.is_some(),
-                    // Where the cache's spacing, not the igloo, makes the error (AO and
-                    // Kajiya-Kay hair): blending two records, which shades a sample twice
-                    // (the fiber's costs: 720x486, 16 spp, area light, 97 s instead of 68
-                    // for no less error), and refining along strands where records differ.
                     strand_blend: if spacing_bound {
                         STRAND_BLEND
                     } else {

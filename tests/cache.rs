@@ -947,3 +947,49 @@ fn strands_refine_where_their_records_differ() {
     assert!(fine < 0.7 * coarse, "refined {fine}, not {coarse}");
     assert!(many > few);
 }
+
+#[test]
+fn a_small_light_lights_a_bin_from_its_own_direction() {
+    // A sun lights one face of a bin of many: the record keeps where in the bin its light
+    // arrives, so that the fiber's narrow lobes see it from there and not from the bin's
+    // centre. At a record's own point (a strand's root) the cache then shades the once-
+    // scattering fiber as the per-sample query does, with two bins a ring (faces of up to
+    // 180 degrees) as with a bin a face.
+    let mut s = lattice_setup();
+    s.lighting = Lighting {
+        distant: vec![igloo::DistantLight {
+            direction: Vec3::new(0.2, 0.4, 1.0).normalize(),
+            irradiance: Vec3::splat(3.0),
+        }],
+        ..Default::default()
+    };
+    let wo = Vec3::new(0.3, 0.2, 1.0).normalize();
+    let coarse = cache(
+        &s,
+        CacheOptions {
+            azimuth_bins: 2,
+            ..Default::default()
+        },
+    );
+    let mut scratch = CacheScratch::default();
+    let (mut worst, mut lit) = (0.0f32, 0);
+    for (i, (strand, seg)) in s.strands.iter().enumerate().step_by(5) {
+        let sample = StrandSample {
+            segment: i as u32,
+            u: 0.0,
+            spacing: 0.125,
+        };
+        let point = ShadingPoint::strand(seg.p0, (seg.p1 - seg.p0).normalize(), Some(*strand));
+        let want = per_sample(&s, point, &once(), wo);
+        let got = coarse
+            .shade_strand(&sample, &once(), wo, &mut scratch)
+            .unwrap();
+        if want.max_element() > 1e-3 {
+            lit += 1;
+            worst = worst.max((got - want).abs().max_element() / want.max_element());
+        }
+    }
+    eprintln!("{lit} lit roots, worst relative difference {worst:.4}");
+    assert!(lit >= 10, "{lit}");
+    assert!(worst < 2e-3, "{worst}");
+}

@@ -22,7 +22,10 @@
 //!   bin, and with [`CacheOptions::keep_visibility`] (for a fiber's light between fibers) the
 //!   means of `V` and `√V` over each two adjacent bins of a ring; what
 //!   depends on the eye and on the sample's own tangent (the fiber or Kajiya-Kay lobe) is
-//!   evaluated per sample over the bins, as directions, instead of over the faces.
+//!   evaluated per sample over the bins, as directions, instead of over the faces. A bin's
+//!   direction is its faces' mean, but in the record's 8 brightest bins the mean azimuth of
+//!   their light: a small light (an area light far off, a sun) lights a bin from where it is,
+//!   and the fiber's narrow lobes see it there.
 //! - **On a triangle** records lie on a barycentric lattice of the given spacing; a sample
 //!   interpolates the three records of its lattice cell, or, where they differ by more than
 //!   [`CacheOptions::contrast`], those of a finer lattice. A record keeps the vector irradiance
@@ -39,7 +42,7 @@
 //!
 //! Records are kept compact (the `store` module): a strand record's values in 8 bits each (4 for the
 //! spread of `V`), rounded up or down at random with the odds that keep each in expectation,
-//! about 290 bytes at the default 256 faces and 8 bins a ring under white light; a surface
+//! about 320 bytes at the default 256 faces and 8 bins a ring under white light; a surface
 //! record in 24. Memory is bounded by [`CacheOptions::max_bytes`]: past it, records are
 //! computed for the sample that needs them and not kept (slower, and the same image).
 
@@ -53,6 +56,7 @@ use crate::scene::{face_directions_into, Scene, WorldFace};
 use crate::shading::{light_through_hair, Material};
 use crate::Error;
 use glam::Vec3;
+use std::f32::consts::PI;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use store::{Key, Store};
@@ -208,6 +212,8 @@ struct Bin {
     /// The pair of adjacent bins of its ring it shares its visibility with, numbered over
     /// the hemisphere ([`CacheOptions::keep_visibility`]).
     pair: u32,
+    /// Half its extent in azimuth, radians (0 for a bin of one face).
+    half_extent: f32,
 }
 
 /// Per-thread scratch of a [`Cache`]'s lookups.
@@ -518,17 +524,18 @@ impl Cache {
         let aligned = axis.dot(point.axis).abs() >= 1.0 - 1e-6;
         let runs = self.layout.rings().len() as u32;
         let per = self.bins.len() as u32;
+        let angles = |b: &Bin, k: u32, h: usize, direction: Vec3| match aligned {
+            true => (b.sine_integral, h as u32 * runs + b.ring),
+            false => {
+                let t = axis.dot(direction).clamp(-1.0, 1.0);
+                (b.solid_angle * (1.0 - t * t).sqrt(), h as u32 * per + k)
+            }
+        };
         scratch.bins.clear();
         for h in 0..2 {
             scratch.bins.extend(self.bins.iter().zip(0..).map(|(b, k)| {
                 let direction = frame.to_world(b.direction, h);
-                let (sine_integral, ring) = match aligned {
-                    true => (b.sine_integral, h as u32 * runs + b.ring),
-                    false => {
-                        let t = axis.dot(direction).clamp(-1.0, 1.0);
-                        (b.solid_angle * (1.0 - t * t).sqrt(), h as u32 * per + k)
-                    }
-                };
+                let (sine_integral, ring) = angles(b, k, h, direction);
                 WorldFace {
                     direction,
                     solid_angle: b.solid_angle,
@@ -540,6 +547,23 @@ impl Cache {
         }
         let n = scratch.bins.len();
         let record = &scratch.records[at..];
+        // The brightest bins' light arrives about its own mean azimuth in them.
+        let dominant = self.point_offset(record) - DOMINANT_BYTES;
+        for slot in record[dominant..dominant + DOMINANT_BYTES].chunks_exact(4) {
+            let k = u16::from_le_bytes([slot[0], slot[1]]) as u32;
+            if k as usize >= n {
+                continue;
+            }
+            let (h, b) = ((k / per) as usize, &self.bins[(k % per) as usize]);
+            let offset = i16::from_le_bytes([slot[2], slot[3]]) as f32 / I16;
+            let (sin, cos) = (offset * b.half_extent).sin_cos();
+            let d = b.direction;
+            let local = Vec3::new(d.x * cos - d.y * sin, d.x * sin + d.y * cos, d.z);
+            let direction = frame.to_world(local, h);
+            let bin = &mut scratch.bins[k as usize];
+            bin.direction = direction;
+            bin.sine_integral = angles(b, k % per, h, direction).0;
+        }
         let scale = f32_at(record, 0);
         let channels = if record[8] == 1 { 1 } else { 3 };
         let (light, rest) = record[STRAND_HEADER..].split_at(channels * n);
@@ -658,7 +682,8 @@ impl Cache {
         ShadingPoint::strand(v(0), v(1), Some(strand))
     }
 
-    /// Where a strand record's point lies in its bytes (a lattice record's), after its values.
+    /// Where a strand record's point lies in its bytes (a lattice record's), after its values
+    /// and its brightest bins' azimuths.
     fn point_offset(&self, record: &[u8]) -> usize {
         let n = 2 * self.bins.len();
         let channels = if record[8] == 1 { 1 } else { 3 };
@@ -667,7 +692,7 @@ impl Cache {
         } else {
             0
         };
-        STRAND_HEADER + channels * n + apart
+        STRAND_HEADER + channels * n + apart + DOMINANT_BYTES
     }
 
     /// The irradiance at a surface sample (per colour channel, for its shading normal),
@@ -852,9 +877,14 @@ impl Cache {
         let pairs = if keep { self.pairs.len() } else { 0 };
         let mut light = vec![Vec3::ZERO; 2 * per];
         let mut sums = vec![(0.0f32, 0.0f32); 2 * pairs];
+        // Per bin its light's mean direction about the axis, weighted by its flux.
+        let mut towards = vec![glam::Vec2::ZERO; 2 * per];
+        let local = self.layout.faces();
         for (i, ((face, &v), &l)) in lit.enumerate() {
             let (h, b) = (i / f, self.face_bin[i % f] as usize);
-            light[h * per + b] += l * (v * face.solid_angle);
+            let flux = l * (v * face.solid_angle);
+            light[h * per + b] += flux;
+            towards[h * per + b] += local[i % f].direction.truncate() * flux.element_sum();
             if keep {
                 let p = &mut sums[h * pairs + self.bins[b].pair as usize];
                 p.0 += v * face.solid_angle;
@@ -911,9 +941,33 @@ impl Cache {
                     .map(|c| c[0] | c.get(1).map_or(0, |q| q << 4)),
             );
         }
+        // The brightest bins of more than one face, and their light's azimuth in them.
+        let mut order: Vec<usize> = (0..2 * per)
+            .filter(|&k| k < u16::MAX as usize && self.bins[k % per].half_extent > 0.0)
+            .filter(|&k| towards[k] != glam::Vec2::ZERO)
+            .collect();
+        let flux = |k: usize| light[k].element_sum() * self.bins[k % per].solid_angle;
+        order.sort_by(|&a, &b| flux(b).total_cmp(&flux(a)).then(a.cmp(&b)));
+        for slot in 0..DOMINANT {
+            let Some(&k) = order.get(slot) else {
+                out.extend([0xFF, 0xFF, 0, 0]);
+                continue;
+            };
+            let b = &self.bins[k % per];
+            let (centre, mean) = (b.direction.truncate(), towards[k]);
+            let offset = centre.perp_dot(mean).atan2(centre.dot(mean)) / b.half_extent;
+            out.extend((k as u16).to_le_bytes());
+            out.extend(((offset.clamp(-1.0, 1.0) * I16).round() as i16).to_le_bytes());
+        }
         Ok(())
     }
 }
+
+/// A strand record keeps the mean azimuth of the light in this many of its brightest bins
+/// (each a bin index, `u16`, `u16::MAX` for none, and the azimuth's offset from the bin's
+/// centre over half its extent, `i16` of [`I16`]).
+const DOMINANT: usize = 8;
+const DOMINANT_BYTES: usize = 4 * DOMINANT;
 
 /// What 1 is in a surface record's 16-bit values.
 const I16: f32 = 32767.0;
@@ -1038,6 +1092,10 @@ fn bins(layout: &Layout, per_ring: u32) -> (Vec<Bin>, Vec<u32>) {
                 sine_integral: 0.0,
                 ring: r as u32,
                 pair: ring_pairs + j as u32 / 2,
+                half_extent: match run.len() {
+                    1 => 0.0,
+                    n => n as f32 * PI / count as f32,
+                },
             };
             for i in run {
                 let f = &faces[i];

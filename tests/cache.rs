@@ -455,31 +455,45 @@ fn cached_answers_are_near_the_per_sample_ones() {
     // Between records the cache blends; the difference from the per-sample query shrinks
     // with the spacing.
     let s = setup();
-    let wo = Vec3::new(0.1, 0.3, 1.0).normalize();
-    let error = |spacing: f32| {
-        let cache = cache(&s, CacheOptions::default());
-        let (strands, _) = samples(&s);
-        let (sum, count) = strands[..600]
-            .par_iter()
-            .map_init(CacheScratch::default, |sc, x| {
-                let (strand, seg) = s.strands[x.segment as usize];
-                let point = ShadingPoint::strand(
-                    seg.p0 + (seg.p1 - seg.p0) * x.u,
-                    (seg.p1 - seg.p0).normalize(),
-                    Some(strand),
-                );
-                let want = per_sample(&s, point, &kajiya_kay(), wo);
-                let sample = StrandSample { spacing, ..*x };
-                let got = cache.shade_strand(&sample, &kajiya_kay(), wo, sc).unwrap();
-                ((got - want).abs().element_sum() / 3.0, 1)
-            })
-            .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-        sum / count as f32
-    };
+    let error = |spacing: f32| strand_difference(&s, &cache(&s, CacheOptions::default()), spacing);
     let (near, far) = (error(0.02), error(0.5));
     eprintln!("mean abs difference: spacing 0.02 {near:.5}, 0.5 {far:.5}");
     assert!(near < 0.6 * far, "spacing 0.02: {near}, 0.5: {far}");
     assert!(near < 0.01, "spacing 0.02: {near}");
+}
+
+/// Checks that refining (`fine`, against `coarse`: each a mean difference from the per-sample
+/// query and a record count) took the difference below `ratio` of the unrefined one, with
+/// more records.
+fn assert_refined((coarse, few): (f32, usize), (fine, many): (f32, usize), ratio: f32) {
+    eprintln!(
+        "mean abs difference: {coarse:.5} unrefined ({few} records), {fine:.5} refined ({many})"
+    );
+    assert!(fine < ratio * coarse, "refined {fine}, unrefined {coarse}");
+    assert!(many > few);
+}
+
+/// The mean absolute difference of `cache`'s Kajiya-Kay answers from the per-sample query's
+/// at [`samples`]' first 600 strand samples, each asking for records `spacing` apart.
+fn strand_difference(s: &Setup, cache: &Cache, spacing: f32) -> f32 {
+    let wo = Vec3::new(0.1, 0.3, 1.0).normalize();
+    let (strands, _) = samples(s);
+    let (sum, count) = strands[..600]
+        .par_iter()
+        .map_init(CacheScratch::default, |sc, x| {
+            let (strand, seg) = s.strands[x.segment as usize];
+            let point = ShadingPoint::strand(
+                seg.p0 + (seg.p1 - seg.p0) * x.u,
+                (seg.p1 - seg.p0).normalize(),
+                Some(strand),
+            );
+            let want = per_sample(s, point, &kajiya_kay(), wo);
+            let sample = StrandSample { spacing, ..*x };
+            let got = cache.shade_strand(&sample, &kajiya_kay(), wo, sc).unwrap();
+            ((got - want).abs().element_sum() / 3.0, 1)
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    sum / count as f32
 }
 
 /// A square bundle of `side` x `side` vertical strands `pitch` apart (width 0.012, opacity
@@ -774,11 +788,7 @@ fn surface_samples_refine_where_the_records_differ() {
         }
         (sum / count as f32, cache.stats().records)
     };
-    let (coarse, few) = error(0);
-    let (fine, many) = error(2);
-    eprintln!("mean abs irradiance difference: {coarse:.4} unrefined ({few} records), {fine:.4} refined ({many})");
-    assert!(fine < 0.75 * coarse, "refined {fine}, unrefined {coarse}");
-    assert!(many > few);
+    assert_refined(error(0), error(2), 0.75);
 }
 
 #[test]
@@ -914,8 +924,6 @@ fn strands_refine_where_their_records_differ() {
     // of a finer spacing there, as before a strand's tip: nearer the per-sample query, from
     // more records.
     let s = setup();
-    let wo = Vec3::new(0.1, 0.3, 1.0).normalize();
-    let (strands, _) = samples(&s);
     let error = |strand_refine: f32| {
         let cache = cache(
             &s,
@@ -925,27 +933,9 @@ fn strands_refine_where_their_records_differ() {
                 ..Default::default()
             },
         );
-        let (sum, count) = strands[..600]
-            .par_iter()
-            .map_init(CacheScratch::default, |sc, x| {
-                let (strand, seg) = s.strands[x.segment as usize];
-                let point = ShadingPoint::strand(
-                    seg.p0 + (seg.p1 - seg.p0) * x.u,
-                    (seg.p1 - seg.p0).normalize(),
-                    Some(strand),
-                );
-                let want = per_sample(&s, point, &kajiya_kay(), wo);
-                let sample = StrandSample { spacing: 0.4, ..*x };
-                let got = cache.shade_strand(&sample, &kajiya_kay(), wo, sc).unwrap();
-                ((got - want).abs().element_sum() / 3.0, 1)
-            })
-            .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-        (sum / count as f32, cache.stats().records)
+        (strand_difference(&s, &cache, 0.4), cache.stats().records)
     };
-    let ((coarse, few), (fine, many)) = (error(f32::INFINITY), error(0.05));
-    eprintln!("mean abs difference: {coarse:.5} ({few} records), refined {fine:.5} ({many})");
-    assert!(fine < 0.7 * coarse, "refined {fine}, not {coarse}");
-    assert!(many > few);
+    assert_refined(error(f32::INFINITY), error(0.05), 0.7);
 }
 
 #[test]

@@ -633,9 +633,9 @@ impl Cache {
                     .point_at(range.clone(), length * (step as f32 / k as f32))
             };
             let record = |step: u32, scratch: &mut CacheScratch| {
-                let key = Key::along(strand, level, step);
-                let at = self.record(key, false, scratch, |_| point(step))?;
-                Ok::<_, Error>((at, point(step)))
+                let (key, point) = (Key::along(strand, level, step), point(step));
+                let at = self.record(key, false, scratch, |_| point)?;
+                Ok::<_, Error>((at, point))
             };
             let w = x - step as f32;
             let blend = self.config.strand_blend;

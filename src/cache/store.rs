@@ -90,27 +90,31 @@ const PREFIX: usize = 18;
 struct Shard {
     table: HashTable<u32>,
     chunks: Vec<Vec<u8>>,
-    /// The chunks' bytes.
-    arena: usize,
 }
 
 impl Shard {
-    /// The key and the bytes of the record at `place`.
-    fn at(&self, place: u32) -> (Key, &[u8]) {
-        let chunk = &self.chunks[(place >> 16) as usize];
-        let at = (place & 0xFFFF) as usize;
+    /// The bytes of the record at `place`.
+    fn bytes(&self, place: u32) -> &[u8] {
+        let (chunk, at) = locate(&self.chunks, place);
         let len = u16::from_le_bytes([chunk[at + 16], chunk[at + 17]]) as usize;
-        (
-            key_in(&self.chunks, place),
-            &chunk[at + PREFIX..at + PREFIX + len],
-        )
+        &chunk[at + PREFIX..at + PREFIX + len]
     }
+
+    /// Where `key`'s record lies, if it is kept.
+    fn find(&self, key: &Key, hash: u64) -> Option<u32> {
+        let found = self.table.find(hash, |&p| key_in(&self.chunks, p) == *key);
+        found.copied()
+    }
+}
+
+/// The chunk of `place`, and where in it the record's key starts.
+fn locate(chunks: &[Vec<u8>], place: u32) -> (&[u8], usize) {
+    (&chunks[(place >> 16) as usize], (place & 0xFFFF) as usize)
 }
 
 /// The key of the record at `place`.
 fn key_in(chunks: &[Vec<u8>], place: u32) -> Key {
-    let chunk = &chunks[(place >> 16) as usize];
-    let at = (place & 0xFFFF) as usize;
+    let (chunk, at) = locate(chunks, place);
     let word = |i: usize| u64::from_le_bytes(chunk[i..i + 8].try_into().expect("8 bytes"));
     Key(word(at), word(at + 8))
 }
@@ -147,10 +151,10 @@ impl Store {
         let shard = self.shards[Key::shard(hash)]
             .read()
             .unwrap_or_else(|e| e.into_inner());
-        let Some(&place) = shard.table.find(hash, |&p| shard.at(p).0 == *key) else {
+        let Some(place) = shard.find(key, hash) else {
             return false;
         };
-        out.extend_from_slice(shard.at(place).1);
+        out.extend_from_slice(shard.bytes(place));
         true
     }
 
@@ -166,7 +170,7 @@ impl Store {
             .write()
             .unwrap_or_else(|e| e.into_inner());
         let shard = &mut *shard;
-        if shard.table.find(hash, |&p| shard.at(p).0 == key).is_some() {
+        if shard.find(&key, hash).is_some() {
             return true;
         }
         let n = PREFIX + bytes.len();
@@ -178,7 +182,10 @@ impl Store {
         let chunk = match room {
             true => 0,
             false if shard.chunks.len() >= 1 << 16 => return false,
-            false => shard.arena.clamp(MIN_CHUNK, MAX_CHUNK).max(n),
+            false => {
+                let arena: usize = shard.chunks.iter().map(Vec::capacity).sum();
+                arena.clamp(MIN_CHUNK, MAX_CHUNK).max(n)
+            }
         };
         // A full table about doubles.
         let before = shard.table.allocation_size();
@@ -191,7 +198,6 @@ impl Store {
         }
         if !room {
             shard.chunks.push(Vec::with_capacity(chunk));
-            shard.arena += chunk;
         }
         let index = shard.chunks.len() - 1;
         let last = &mut shard.chunks[index];

@@ -15,7 +15,8 @@
 //!
 //! (defaults: 200 points, F = 256, all). callgrind then counts the instructions inside
 //! `Scene::visibility` alone, not the scene's preparation. `IGLOO_SUBDIVISION=n` measures
-//! coverage on each face cut `n x n` (`Options::subdivision`).
+//! coverage on each face cut `n x n` (`Options::subdivision`); `IGLOO_CONE_SPLIT=gap|off`
+//! sets `Options::cone_split`.
 
 use glam::Vec3;
 use igloo::{
@@ -84,10 +85,22 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    let cone_split = match std::env::var("IGLOO_CONE_SPLIT").as_deref() {
+        Err(_) => Options::default().cone_split,
+        Ok("off") => None,
+        Ok(s) => match s.parse::<f32>() {
+            Ok(g) => Some(g),
+            Err(e) => {
+                eprintln!("profile_points: IGLOO_CONE_SPLIT: {e}");
+                return ExitCode::FAILURE;
+            }
+        },
+    };
     let opts = Options {
         density_beyond: Some(0.1),
         near_segments: Some(64),
         subdivision,
+        cone_split,
         ..Options::default()
     };
     let (mut ws, mut out) = (Workspace::default(), vec![0.0; 2 * faces as usize]);

@@ -169,6 +169,12 @@
 #define IGLOO_PRESET_DENSITY_RESOLUTION 128
 
 /**
+ * `IglooVisibilityOptions::cone_split`'s default: a cone whose spread of depths raises its
+ * transmittance by more than 0.01, or that bends against its neighbours' by 0.3, is split.
+ */
+#define IGLOO_DEFAULT_CONE_SPLIT 0.01
+
+/**
  * The most strand vertices a scene holds (all strands together).
  */
 #define IGLOO_MAX_POINTS 268435456
@@ -442,6 +448,17 @@ typedef struct IglooVisibilityOptions {
    * faces. The paper model ignores it.
    */
   uint32_t subdivision;
+  /**
+   * With `density_beyond`: a face's far-field cone that may hide an edge (its depths spread
+   * so widely that the spread raises its transmittance by more than this, its transmittance
+   * bends sharply against its neighbours', or triangles cover it in part) is traced again
+   * as the cones of its 2 x 2 sub-faces, and those again where they differ, and the face
+   * gets their mean transmittance. It resolves the edges of locks and the silhouettes of
+   * dense coats that one wide cone blurs, at about twice the far field's cost. 0 = off;
+   * otherwise finite and > 0. Default `IGLOO_DEFAULT_CONE_SPLIT`; a struct of an older
+   * size reads as the default.
+   */
+  float cone_split;
 } IglooVisibilityOptions;
 
 /**
@@ -1138,7 +1155,7 @@ enum IglooStatus igloo_lighting_add_distant(struct IglooLighting *lighting,
  * (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
  * `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
  * `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off),
- * `subdivision = 1` (off).
+ * `subdivision = 1` (off), `cone_split = IGLOO_DEFAULT_CONE_SPLIT`.
  * NULL is a no-op. Thread-safe.
  *
  * # Safety

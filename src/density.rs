@@ -371,6 +371,20 @@ impl DensityGrid {
         at: [f32; LANES],
         schedule: &ConeSchedule,
     ) -> [f32; LANES] {
+        let (tau, var) = self.depth_moments(x, v, t1, at, schedule);
+        std::array::from_fn(|i| effective_depth(tau[i], var[i]))
+    }
+
+    /// The mean and variance of the optical depth across each lane's cone, of which
+    /// [`DensityGrid::optical_depths`] gives the effective depth.
+    pub(crate) fn depth_moments(
+        &self,
+        x: Vec3,
+        v: [Vec3; LANES],
+        t1: [f32; LANES],
+        at: [f32; LANES],
+        schedule: &ConeSchedule,
+    ) -> ([f32; LANES], [f32; LANES]) {
         let at = Vec4::from_array(at).clamp(Vec4::ZERO, Vec4::ONE);
         // Clip each lane to the grid's box first. Inside it every level's voxel coordinates
         // are in range (each level covers at least level 0's box), up to rounding, which the
@@ -483,8 +497,7 @@ impl DensityGrid {
             }
             first = stop;
         }
-        let (tau, var) = (tau.to_array(), var.to_array());
-        std::array::from_fn(|i| effective_depth(tau[i], var[i]))
+        (tau.to_array(), var.to_array())
     }
 }
 
@@ -493,7 +506,7 @@ impl DensityGrid {
 /// gamma keeps `τ >= 0` and has this closed form (Vicini et al. 2021 survey such
 /// non-exponential transmittances of correlated media).
 #[inline]
-fn effective_depth(m: f32, v: f32) -> f32 {
+pub(crate) fn effective_depth(m: f32, v: f32) -> f32 {
     // Below this relative variance the correction is under 1e-6 of the depth.
     if !(m > 0.0 && v > 2e-6 * m * m) {
         return m;

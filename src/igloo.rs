@@ -114,6 +114,8 @@ pub struct Layout {
     boundaries: Vec<glam::Vec2>,
     /// The nested finer layouts, made on first use: entry `n - 2` cuts every face `n x n`.
     subdivisions: [std::sync::OnceLock<Box<Subdivision>>; MAX_SUBDIVISION as usize - 1],
+    /// Each face's neighbours ([`Layout::neighbours`]), made on first use.
+    neighbours: std::sync::OnceLock<Vec<[u32; 4]>>,
 }
 
 /// The finest cut [`Layout::subdivision`] makes: each face into `4 x 4` sub-faces.
@@ -459,7 +461,44 @@ impl Layout {
             face_ring,
             boundaries,
             subdivisions: Default::default(),
+            neighbours: Default::default(),
         }
+    }
+
+    /// The four faces around `face`, made once and kept: the two beside it in its ring and
+    /// the faces of the rings inside and outside it at its centre's azimuth (the cap's: four
+    /// faces of the first ring, a quarter turn apart). Where there is no ring outside (the
+    /// horizon's), or a ring has one face, an entry is `face` itself.
+    pub fn neighbours(&self, face: usize) -> [u32; 4] {
+        self.neighbours.get_or_init(|| self.make_neighbours())[face]
+    }
+
+    fn make_neighbours(&self) -> Vec<[u32; 4]> {
+        let rings = self.rings.len();
+        (0..self.faces.len())
+            .map(|f| {
+                let ring = self.ring_of_face(f);
+                let r = &self.rings[ring];
+                let d = self.faces[f].direction;
+                let phi = crate::math::atan2(d.y, d.x);
+                let other = |ring: Option<usize>, phi: f32| -> u32 {
+                    ring.filter(|&q| q < rings)
+                        .map_or(f as u32, |q| self.face_in_ring(q, phi) as u32)
+                };
+                if r.faces == 1 {
+                    let next = (ring + 1 < rings).then_some(ring + 1);
+                    use std::f32::consts::{FRAC_PI_2, PI};
+                    return [0.0, FRAC_PI_2, -FRAC_PI_2, PI].map(|a| other(next, a));
+                }
+                let (first, k, j) = (r.first_face, r.faces, f as u32 - r.first_face);
+                [
+                    first + (j + k - 1) % k,
+                    first + (j + 1) % k,
+                    other(ring.checked_sub(1), phi),
+                    other(Some(ring + 1), phi),
+                ]
+            })
+            .collect()
     }
 
     /// This layout with every face cut into `n x n` sub-faces (`n` in `2..=MAX_SUBDIVISION`),

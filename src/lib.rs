@@ -63,8 +63,8 @@ pub use shading::{Fiber, KajiyaKay, Material};
 pub use strands::{HairBallParams, Strands};
 pub use visibility::{
     visibility_brute_force, CoverageRule, Model, Options, PointKind, Quality, Segment,
-    ShadingPoint, Stats, Triangle, Workspace, PRESET_DENSITY_BEYOND, PRESET_DENSITY_RESOLUTION,
-    PRESET_NEAR_SEGMENTS,
+    ShadingPoint, Stats, Triangle, Workspace, PRESET_CONE_SPLIT, PRESET_DENSITY_BEYOND,
+    PRESET_DENSITY_RESOLUTION, PRESET_NEAR_SEGMENTS,
 };
 
 /// Why a call failed. igloo never panics on bad input; it returns one of these.

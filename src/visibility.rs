@@ -45,5 +45,5 @@ pub(crate) use crate::coverage::clip_polygon_above;
 pub use crate::primitives::{PointKind, Segment, ShadingPoint, Triangle};
 pub use crate::query::{
     visibility_brute_force, CoverageRule, Model, Options, Quality, Stats, Workspace,
-    PRESET_DENSITY_BEYOND, PRESET_DENSITY_RESOLUTION, PRESET_NEAR_SEGMENTS,
+    PRESET_CONE_SPLIT, PRESET_DENSITY_BEYOND, PRESET_DENSITY_RESOLUTION, PRESET_NEAR_SEGMENTS,
 };

@@ -228,3 +228,54 @@ fn subdivision_nests_equal_sub_faces_in_each_face() {
         }
     }
 }
+
+#[test]
+fn neighbours_lie_beside_each_face() {
+    for f in [1, 2, 7, 64, 256, 1024] {
+        for construction in [Construction::Exact, Construction::Paper] {
+            let l = Layout::new(LayoutParams {
+                construction,
+                ..LayoutParams::new(f)
+            })
+            .unwrap();
+            let rings = l.rings().len();
+            for face in 0..l.face_count() {
+                let n = l.neighbours(face).map(|n| n as usize);
+                assert!(n.iter().all(|&g| g < l.face_count()), "F={f} face {face}");
+                let ring = l.ring_of_face(face);
+                let k = l.rings()[ring].faces as usize;
+                let first = l.rings()[ring].first_face as usize;
+                let d = l.faces()[face].direction;
+                if k == 1 {
+                    // The cap's: the next ring's faces a quarter turn apart (itself alone).
+                    for &g in &n {
+                        assert!(g == face || l.ring_of_face(g) == ring + 1, "F={f} cap {g}");
+                    }
+                    continue;
+                }
+                // Beside it in its ring, one sector either way.
+                let j = face - first;
+                assert_eq!(n[0], first + (j + k - 1) % k, "F={f} face {face}");
+                assert_eq!(n[1], first + (j + 1) % k, "F={f} face {face}");
+                // Inside and outside: the faces of the rings around it at its centre's azimuth.
+                let at = |g: usize, r: usize| {
+                    let lifted = Vec3::new(d.x, d.y, 0.0).normalize();
+                    let c = 0.5 * (l.rings()[r].cos_inner + l.rings()[r].cos_outer);
+                    let s = (1.0 - c * c).sqrt() as f32;
+                    let probe = Vec3::new(lifted.x * s, lifted.y * s, c as f32);
+                    assert_eq!(g, l.face_of_direction(probe), "F={f} face {face} ring {r}");
+                };
+                if ring == 0 {
+                    assert_eq!(n[2], face, "F={f}: the first ring has none inside");
+                } else {
+                    at(n[2], ring - 1);
+                }
+                if ring + 1 < rings {
+                    at(n[3], ring + 1);
+                } else {
+                    assert_eq!(n[3], face, "F={f}: the horizon's ring has none outside");
+                }
+            }
+        }
+    }
+}

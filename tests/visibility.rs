@@ -514,6 +514,72 @@ fn opaque_triangle_hides_strands_behind_it() {
 }
 
 #[test]
+fn a_strand_in_front_of_a_triangle_darkens_only_what_the_triangle_leaves_open() {
+    let l = layout(256);
+    let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Z);
+    // A square at height 2 covering a few faces in part, and a strand in front of it at
+    // height 1 that reaches past its edge on one side.
+    let q = [
+        Vec3::new(-0.1, -0.1, 2.0),
+        Vec3::new(0.1, -0.1, 2.0),
+        Vec3::new(0.1, 0.1, 2.0),
+        Vec3::new(-0.1, 0.1, 2.0),
+    ];
+    let tris = [
+        Triangle {
+            v: [q[0], q[2], q[1]],
+            two_sided: true,
+        },
+        Triangle {
+            v: [q[0], q[3], q[2]],
+            two_sided: true,
+        },
+    ];
+    let inside = Segment {
+        p0: Vec3::new(-0.04, 0.0, 1.0),
+        p1: Vec3::new(0.04, 0.01, 1.0),
+        width: 0.005,
+        opacity: 1.0,
+    };
+    let only_tri = vis(&l, p, &[], &tris, &Options::default());
+    assert!(
+        only_tri.iter().any(|&v| v > 0.0 && v < 1.0),
+        "the square covers faces in part"
+    );
+    // Every ray the strand blocks meets the square too: nothing more is blocked.
+    assert_eq!(only_tri, vis(&l, p, &[inside], &tris, &Options::default()));
+    // Past the square's edge the strand blocks what the square leaves open: each face it
+    // crosses there loses the strand's share of the face, not of what is left of it.
+    let past = Segment {
+        p0: Vec3::new(0.06, -0.02, 1.0),
+        p1: Vec3::new(0.3, -0.02, 1.0),
+        ..inside
+    };
+    let alone = vis(&l, p, &[past], &[], &Options::default());
+    let both = vis(&l, p, &[past], &tris, &Options::default());
+    let (mut checked, mut more) = (0, 0);
+    for f in 0..l.face_count() {
+        let (t, s) = (only_tri[f], 1.0 - alone[f]);
+        if t > 0.05 && t < 0.95 && both[f] < t {
+            // At most all of what the strand covers in the face; more than the product of
+            // independent layers, `t s`, where the strand lies over the open part alone.
+            let lost = t - both[f];
+            assert!(lost <= s + 1e-5, "face {f}: {lost} lost of {t}, strand {s}");
+            checked += 1;
+            more += usize::from(lost > t * s * 1.05);
+        }
+    }
+    assert!(
+        checked > 0,
+        "the strand crosses a face the square covers in part"
+    );
+    assert!(
+        more > 0,
+        "the open part's strand counts against the open part"
+    );
+}
+
+#[test]
 fn paper_model_subtracts_and_clamps() {
     let l = layout(64);
     let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Z);

@@ -157,6 +157,14 @@ const GROUPS: &[Group] = &[
                 "with --subdivision 2 or more: trace the far field per sub-face too",
             )
             .default("off"),
+            Flag::new(
+                "--cone-split",
+                "GAP|off",
+                "trace a far-field cone that may hide an edge again as narrower cones: one \
+                 whose spread of depths raises its transmittance by more than GAP (0 to 1), or \
+                 that bends against its neighbours' by 30 times that",
+            )
+            .default("0.01"),
         ],
     },
     Group {
@@ -295,7 +303,12 @@ impl Variant {
             },
             Variant::Density => Options {
                 density_beyond: Some(DENSITY_BEYOND * unit),
-                near_segments: Some(NEAR_SEGMENTS),
+                near_segments: Some(
+                    std::env::var("NEAR")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(NEAR_SEGMENTS),
+                ),
                 ..base
             },
             Variant::Subsample => Options {
@@ -338,6 +351,7 @@ struct Args {
     hair_opacity: Option<f32>,
     subdivision: u32,
     fine_cones: bool,
+    cone_split: Option<f32>,
     out: PathBuf,
     cache: Option<PathBuf>,
     threads: Option<usize>,
@@ -358,6 +372,7 @@ impl Default for Args {
             hair_opacity: None,
             subdivision: 1,
             fine_cones: false,
+            cone_split: igloo::Options::default().cone_split,
             out: PathBuf::from("target/accuracy"),
             cache: Some(PathBuf::from("target/accuracy-cache")),
             threads: None,
@@ -396,6 +411,13 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             "--image" => a.image = args::size_or_off(flag, v, MAX_SIDE)?,
             "--hair-opacity" => a.hair_opacity = Some(args::number(flag, v, 0.0, 1.0)?),
             "--subdivision" => a.subdivision = args::whole(flag, v, 1, igloo::MAX_SUBDIVISION)?,
+            "--cone-split" => {
+                a.cone_split = if args::is_off(v) {
+                    None
+                } else {
+                    Some(args::number(flag, v, 0.0, 1.0)?)
+                }
+            }
             "--fine-cones" => a.fine_cones = args::on_off(flag, v)?,
             "--out" => a.out = PathBuf::from(v),
             "--cache" => a.cache = (!args::is_off(v)).then(|| PathBuf::from(v)),
@@ -476,6 +498,21 @@ fn class(p: &ShadingPoint) -> usize {
 
 /// Per-class errors (surface, strand) and the errors over all points.
 fn class_errors(points: &[ShadingPoint], got: &[f32], want: &[f32]) -> [Errors; 3] {
+    if std::env::var_os("DUMP").is_some() {
+        for (p, (g, w)) in points.iter().zip(got.iter().zip(want)) {
+            eprintln!(
+                "DUMP {} {} {} {} {} {} {} {}",
+                class(p),
+                p.position.x,
+                p.position.y,
+                p.position.z,
+                p.axis.y,
+                g,
+                w,
+                g - w
+            );
+        }
+    }
     let split = |c: Option<usize>| {
         let (g, w): (Vec<f32>, Vec<f32>) = points
             .iter()
@@ -888,6 +925,7 @@ fn run(args: &Args) -> Result<(), String> {
         let mut opts = Options {
             subdivision: args.subdivision,
             fine_cones: args.fine_cones,
+            cone_split: args.cone_split,
             ..v.options(subject.unit)
         };
         let mut strength = None;
@@ -902,13 +940,22 @@ fn run(args: &Args) -> Result<(), String> {
         }
         let got = igloo_ao(&igloo, layout, pts, &opts)?;
         let row = Measured {
-            label: match args.subdivision {
-                1 => v.label(subject.unit, strength),
-                n => format!(
-                    "{}, coverage on {n}x{n} sub-faces{}",
-                    v.label(subject.unit, strength),
-                    if args.fine_cones { ", cones too" } else { "" }
-                ),
+            label: {
+                let mut label = v.label(subject.unit, strength);
+                if args.subdivision > 1 {
+                    let n = args.subdivision;
+                    label += &format!(", coverage on {n}x{n} sub-faces");
+                    if args.fine_cones {
+                        label += ", cones too";
+                    }
+                }
+                if *v == Variant::Density && args.cone_split != Options::default().cone_split {
+                    label += &match args.cone_split {
+                        None => ", cones not split".to_string(),
+                        Some(g) => format!(", cones split beyond {g}"),
+                    };
+                }
+                label
             },
             faces: layout.face_count(),
             points: pts.len(),
@@ -936,6 +983,7 @@ fn run(args: &Args) -> Result<(), String> {
     let default_opts = Options {
         subdivision: args.subdivision,
         fine_cones: args.fine_cones,
+        cone_split: args.cone_split,
         ..Variant::Density.options(subject.unit)
     };
     let default_layout = Variant::Density.layout(DEFAULT_FACES)?;

@@ -194,6 +194,15 @@ const GROUPS: &[Group] = &[
                  (helps clumped hair over a ground, at several times the far field's cost)",
             )
             .default("off"),
+            Flag::new(
+                "--cone-split",
+                "GAP|off",
+                "with --density: trace a far-field cone that may hide an edge (a lock's, a \
+                 coat's silhouette) again as narrower cones, where its spread of depths raises \
+                 its transmittance by more than GAP (0 to 1) or it bends against its \
+                 neighbours' by 30 times that",
+            )
+            .default("0.01"),
         ],
     },
     Group {
@@ -296,6 +305,7 @@ struct Args {
     near: Option<u32>,
     subdivision: u32,
     fine_cones: bool,
+    cone_split: Option<f32>,
     threads: Option<usize>,
     outs: Vec<PathBuf>,
 }
@@ -325,6 +335,7 @@ impl Default for Args {
             near: Some(NEAR_SEGMENTS),
             subdivision: 1,
             fine_cones: false,
+            cone_split: Options::default().cone_split,
             threads: None,
             outs: Vec::new(),
         }
@@ -356,8 +367,8 @@ fn hair_fiber(color: Vec3, (eumelanin, pheomelanin): (f32, f32)) -> Result<Fiber
 /// `--flag=value`). A repeated option takes its last value, except `--out`, which adds an
 /// output. Refused with a usage error: a bad value, or an option that the others leave
 /// without effect (`--rays` without `--estimator embree`, `--far-field` while the density far
-/// field replaces it, `--near` or `--fine-cones on` without it, `--fine-cones on` without
-/// `--subdivision`).
+/// field replaces it, `--near`, `--cone-split` or `--fine-cones on` without it, `--fine-cones
+/// on` without `--subdivision`).
 fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box<Args>>, Error> {
     let options = match args::split("render", GROUPS, arguments)? {
         Command::Run(options) => options,
@@ -421,6 +432,13 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             "--far-field" => a.far_field = args::positive_or_off(flag, v)?,
             "--subdivision" => a.subdivision = args::whole(flag, v, 1, igloo::MAX_SUBDIVISION)?,
             "--fine-cones" => a.fine_cones = args::on_off(flag, v)?,
+            "--cone-split" => {
+                a.cone_split = if args::is_off(v) {
+                    None
+                } else {
+                    Some(args::number(flag, v, 0.0, 1.0)?)
+                }
+            }
             "--threads" => a.threads = Some(args::whole(flag, v, 1, MAX_THREADS)?),
             "--out" => a.outs.push(output::parse_out(flag, v)?),
             _ => unreachable!("{flag} is in GROUPS but not parsed"),
@@ -454,6 +472,9 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
     }
     if given.contains(&"--near") && a.near.is_some() && a.density.is_none() {
         return Err(usage(format!("--near: {density_off}")));
+    }
+    if given.contains(&"--cone-split") && a.cone_split.is_some() && a.density.is_none() {
+        return Err(usage(format!("--cone-split: {density_off}")));
     }
     if a.cache == Some(true) && a.estimator == Estimator::Embree {
         return Err(usage(
@@ -616,6 +637,7 @@ impl Renderer {
             near_segments: args.near.filter(|_| args.density.is_some()),
             subdivision: args.subdivision,
             fine_cones: args.fine_cones,
+            cone_split: args.cone_split,
             ..Default::default()
         };
         Ok(Renderer {
@@ -1349,6 +1371,8 @@ mod tests {
             &["--subdivision", "0"],
             &["--subdivision", "5"],
             &["--fine-cones", "yes"],
+            &["--cone-split", "2"],
+            &["--cone-split", "nan"],
             &["--cache", "maybe"],
             &["--spp", "4", "--cache-memory", "0"],
             &["--spp", "4", "--cache-strands", "grid"],
@@ -1377,6 +1401,7 @@ mod tests {
             &["--estimator", "embree", "--cache", "on"],
             &["--far-field", "1"],
             &["--density", "off", "--near", "8"],
+            &["--density", "off", "--cone-split", "0.02"],
             &["--fine-cones", "on"],
             &[
                 "--subdivision",
@@ -1396,6 +1421,8 @@ mod tests {
             &["--rays", "64", "--estimator", "embree"][..],
             &["--density", "off", "--far-field", "1"],
             &["--density", "off", "--near", "off"],
+            &["--density", "off", "--cone-split", "off"],
+            &["--cone-split", "0"],
             &["--subdivision", "2", "--fine-cones", "on"],
             &["--camera=--odd"],
         ] {

@@ -113,16 +113,31 @@ pub struct IglooVisibilityOptions {
     /// default 1). `face_count * subdivision²` must not pass the layouts' limit of 65,536
     /// faces. The paper model ignores it.
     pub subdivision: u32,
+    /// With `density_beyond`: a face's far-field cone that may hide an edge (its depths spread
+    /// so widely that the spread raises its transmittance by more than this, its transmittance
+    /// bends sharply against its neighbours', or triangles cover it in part) is traced again
+    /// as the cones of its 2 x 2 sub-faces, and those again where they differ, and the face
+    /// gets their mean transmittance. It resolves the edges of locks and the silhouettes of
+    /// dense coats that one wide cone blurs, at about twice the far field's cost. 0 = off;
+    /// otherwise finite and > 0. Default `IGLOO_DEFAULT_CONE_SPLIT`; a struct of an older
+    /// size reads as the default.
+    pub cone_split: f32,
 }
 
+/// `IglooVisibilityOptions::cone_split`'s default: a cone whose spread of depths raises its
+/// transmittance by more than 0.01, or that bends against its neighbours' by 0.3, is split.
+pub const IGLOO_DEFAULT_CONE_SPLIT: f32 = 0.01;
+
 /// The `size` values this library accepts, oldest first. A new field appends a new entry.
-const KNOWN_SIZES: [usize; 4] = [
+const KNOWN_SIZES: [usize; 5] = [
     // Before `density_beyond`.
     std::mem::offset_of!(IglooVisibilityOptions, density_beyond),
     // Before `near_segments`.
     std::mem::offset_of!(IglooVisibilityOptions, near_segments),
     // Before `subdivision`.
     std::mem::offset_of!(IglooVisibilityOptions, subdivision),
+    // Before `cone_split`.
+    std::mem::offset_of!(IglooVisibilityOptions, cone_split),
     size_of::<IglooVisibilityOptions>(),
 ];
 
@@ -140,6 +155,7 @@ impl Default for IglooVisibilityOptions {
             density_beyond: 0.0,
             near_segments: 0,
             subdivision: 1,
+            cone_split: IGLOO_DEFAULT_CONE_SPLIT,
         }
     }
 }
@@ -148,7 +164,7 @@ impl Default for IglooVisibilityOptions {
 /// (calibrated model, exact coverage, surface point, rotated frame), `paper_strength = 1`,
 /// `strand_fraction = 1`, `distance_selection = 0` (off), `max_distance = INFINITY`,
 /// `far_field = 0` (off), `seed = 0`, `density_beyond = 0` (off), `near_segments = 0` (off),
-/// `subdivision = 1` (off).
+/// `subdivision = 1` (off), `cone_split = IGLOO_DEFAULT_CONE_SPLIT`.
 /// NULL is a no-op. Thread-safe.
 ///
 /// # Safety
@@ -236,6 +252,12 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
             o.paper_strength
         )));
     }
+    if !(o.cone_split >= 0.0 && o.cone_split.is_finite()) {
+        return Err(Failure::invalid(format!(
+            "options->cone_split must be finite and >= 0 (0 = off), got {}",
+            o.cone_split
+        )));
+    }
     let off_or = |x: f32| (x != 0.0).then_some(x);
     let options = Options {
         model: if o.flags & IGLOO_MODEL_PAPER != 0 {
@@ -261,6 +283,7 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
         subdivision: o.subdivision.max(1),
         fine_cones: o.flags & IGLOO_FINE_CONES != 0,
+        cone_split: off_or(o.cone_split),
     };
     options.validate()?;
     Ok(Query {
@@ -279,6 +302,7 @@ mod tests {
             IGLOO_PRESET_DENSITY_RESOLUTION,
             igloo_core::PRESET_DENSITY_RESOLUTION
         );
+        assert_eq!(IGLOO_DEFAULT_CONE_SPLIT, igloo_core::PRESET_CONE_SPLIT);
         for (c, q) in [
             (IGLOO_QUALITY_PREVIEW, Quality::Preview),
             (IGLOO_QUALITY_DEFAULT, Quality::Default),
@@ -309,7 +333,7 @@ mod tests {
 
     #[test]
     fn sizes_and_flags_are_checked() {
-        for size in [0u32, 4, 31, 33, 48, 1 << 20] {
+        for size in [0u32, 4, 31, 33, 50, 56, 1 << 20] {
             let o = IglooVisibilityOptions {
                 size,
                 ..Default::default()
@@ -345,6 +369,26 @@ mod tests {
         // SAFETY: `o` is readable in full.
         let q = unsafe { read(&o) }.unwrap().options;
         assert_eq!((q.subdivision, q.fine_cones), (3, true));
+        // The cone split: 0 is off, a gap reaches the core, the rest is refused.
+        for (cone_split, want) in [
+            (0.0, Some(None)),
+            (0.05, Some(Some(0.05))),
+            (
+                IGLOO_DEFAULT_CONE_SPLIT,
+                Some(Options::default().cone_split),
+            ),
+            (-0.01, None),
+            (f32::NAN, None),
+            (f32::INFINITY, None),
+        ] {
+            let o = IglooVisibilityOptions {
+                cone_split,
+                ..Default::default()
+            };
+            // SAFETY: `o` is readable in full.
+            let got = unsafe { read(&o) }.ok().map(|q| q.options.cone_split);
+            assert_eq!(got, want, "cone_split {cone_split}");
+        }
     }
 
     #[test]
@@ -378,5 +422,15 @@ mod tests {
         let q = unsafe { read(&o) }.unwrap();
         assert_eq!(q.options.near_segments, Some(7));
         assert_eq!(q.options.subdivision, 1);
+        let o = IglooVisibilityOptions {
+            size: std::mem::offset_of!(IglooVisibilityOptions, cone_split) as u32,
+            subdivision: 2,
+            cone_split: f32::NAN, // beyond the caller's size: never read
+            ..Default::default()
+        };
+        // SAFETY: `o` is readable in full.
+        let q = unsafe { read(&o) }.unwrap();
+        assert_eq!(q.options.subdivision, 2);
+        assert_eq!(q.options.cone_split, Options::default().cone_split);
     }
 }

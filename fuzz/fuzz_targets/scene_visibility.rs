@@ -263,13 +263,15 @@ fn reference(
         seed: o.seed,
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
-        // The caller's struct holds `subdivision` only at the newest size.
-        subdivision: if o.size as usize == std::mem::size_of_val(o) {
+        // The caller's struct holds `subdivision` only at the sizes since it was added.
+        subdivision: if o.size as usize > std::mem::offset_of!(IglooVisibilityOptions, subdivision) {
             o.subdivision.max(1)
         } else {
             1
         },
         fine_cones: o.flags & IGLOO_FINE_CONES != 0,
+        // The density far field is off here.
+        cone_split: None,
     };
     let mut out = vec![SENTINEL_F32; need];
     let mut ws = igloo::Workspace::default();
@@ -454,7 +456,9 @@ fuzz_target!(|data: &[u8]| {
         if has_density {
             assert!(has_grid, "density_beyond without a grid was accepted");
         }
-        if o.near_segments != 0 && o.size as usize == std::mem::size_of_val(&o) {
+        if o.near_segments != 0
+            && o.size as usize > std::mem::offset_of!(IglooVisibilityOptions, near_segments)
+        {
             assert!(
                 has_density,
                 "near_segments without density_beyond was accepted"

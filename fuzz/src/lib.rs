@@ -214,6 +214,8 @@ impl<'a> Input<'a> {
             1 => std::mem::offset_of!(IglooVisibilityOptions, density_beyond) as u32,
             2 => [0, 4, 8, 31, 33, 44, 64, u32::MAX][self.below(8) as usize],
             3 => std::mem::offset_of!(IglooVisibilityOptions, near_segments) as u32,
+            4 => std::mem::offset_of!(IglooVisibilityOptions, subdivision) as u32,
+            5 => std::mem::offset_of!(IglooVisibilityOptions, cone_split) as u32,
             _ => std::mem::size_of::<IglooVisibilityOptions>() as u32,
         };
         o.flags = if self.u8() % 16 == 0 {
@@ -252,6 +254,12 @@ impl<'a> Input<'a> {
             0 => self.below(6),
             1 => self.u32(),
             _ => 1,
+        };
+        o.cone_split = match self.u8() % 8 {
+            0 => 0.0,
+            1 => self.float_in(0.0, 0.5),
+            2 => [f32::NAN, -0.01, f32::INFINITY][self.below(3) as usize],
+            _ => o.cone_split,
         };
         Some(o)
     }

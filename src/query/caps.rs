@@ -93,7 +93,7 @@ impl Query<'_> {
             }
             if self.opts.occluders_hide_strands
                 && self.ws.tri_cov[f] > 0.0
-                && self.hidden(f, m, dist * s.z)
+                && self.over_triangle(f, m)
             {
                 continue;
             }

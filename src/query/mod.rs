@@ -27,8 +27,8 @@ mod workspace;
 
 pub use brute_force::visibility_brute_force;
 pub use options::{
-    CoverageRule, Model, Options, Quality, Stats, PRESET_DENSITY_BEYOND, PRESET_DENSITY_RESOLUTION,
-    PRESET_NEAR_SEGMENTS,
+    CoverageRule, Model, Options, Quality, Stats, PRESET_CONE_SPLIT, PRESET_DENSITY_BEYOND,
+    PRESET_DENSITY_RESOLUTION, PRESET_NEAR_SEGMENTS,
 };
 pub(crate) use state::{check_query, Query};
 pub use workspace::Workspace;

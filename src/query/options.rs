@@ -65,6 +65,10 @@ pub const PRESET_NEAR_SEGMENTS: u32 = 64;
 /// radius 1.8 (the built-in ball, as the render host counts it).
 pub const PRESET_DENSITY_BEYOND: f32 = 0.1 / 1.8;
 
+/// [`Options::cone_split`]'s default: cones whose spread of depths raises their
+/// transmittance by more than 0.01 are split.
+pub const PRESET_CONE_SPLIT: f32 = 0.01;
+
 /// Options of a visibility query. `Default` gives the calibrated, exact, full computation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
@@ -118,6 +122,14 @@ pub struct Options {
     /// darker than the mean of `exp(-depth)` over clumped hair with gaps, and narrower cones
     /// close most of that gap, at about `n²` times the far field's cost.
     pub fine_cones: bool,
+    /// With `density_beyond`: a face's cone whose depth varies so much across it that the
+    /// variation raises its transmittance by more than this (its gamma of depths against
+    /// `exp(-mean depth)`) is traced again as the four cones of its 2 x 2 sub-faces, and
+    /// those in turn (to 4 x 4 pieces), and the face gets their mean transmittance. Such
+    /// variation has a shape (the edge of a lock, the silhouette of a dense coat) that a
+    /// distribution of depths without order misses, and narrower cones resolve. `None` is off.
+    /// Default [`PRESET_CONE_SPLIT`].
+    pub cone_split: Option<f32>,
 }
 
 impl Default for Options {
@@ -136,6 +148,7 @@ impl Default for Options {
             occluders_hide_strands: true,
             subdivision: 1,
             fine_cones: false,
+            cone_split: Some(PRESET_CONE_SPLIT),
         }
     }
 }
@@ -193,6 +206,11 @@ impl Options {
         if let Model::Paper { strength } = self.model {
             if !(strength >= 0.0 && strength.is_finite()) {
                 return Err(Error::invalid("paper strength must be finite and >= 0"));
+            }
+        }
+        if let Some(g) = self.cone_split {
+            if !(g >= 0.0 && g.is_finite()) {
+                return Err(Error::invalid("cone_split must be finite and >= 0"));
             }
         }
         if !(1..=crate::igloo::MAX_SUBDIVISION).contains(&self.subdivision) {

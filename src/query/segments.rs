@@ -154,9 +154,6 @@ impl Query<'_> {
             let (pa, pb) = (project(ca), project(cb));
             let base = hemi * self.faces;
             let hide = self.opts.occluders_hide_strands && !self.ws.counted.is_empty();
-            let e = pb - pa;
-            let e2 = e.length_squared();
-            let (iza, izb) = (1.0 / ca.z, 1.0 / cb.z);
             let layout = self.layout;
             let dir64 = dir.as_dvec3();
             // sin ψ = (direction to the point) · (segment direction), in double precision: for a
@@ -176,13 +173,8 @@ impl Query<'_> {
                 if self.ws.tri_cov[f] >= 1.0 {
                     return;
                 }
-                if hide && self.ws.tri_cov[f] > 0.0 {
-                    let m = (x + y) * 0.5;
-                    let s = if e2 > 0.0 { (m - pa).dot(e) / e2 } else { 0.0 };
-                    let z = 1.0 / (iza + (izb - iza) * s.clamp(0.0, 1.0));
-                    if self.hidden(f, m, z) {
-                        return;
-                    }
+                if hide && self.ws.tri_cov[f] > 0.0 && self.over_triangle(f, (x + y) * 0.5) {
+                    return;
                 }
                 if self.ws.cov[f] == 0.0 {
                     self.ws.touched.push(f as u32);
@@ -200,6 +192,7 @@ impl Query<'_> {
             return;
         }
         let even = self.opts.coverage == CoverageRule::Even;
+        let hide = self.opts.occluders_hide_strands;
         let visible: f32 = if even {
             self.ws
                 .touched
@@ -229,7 +222,10 @@ impl Query<'_> {
             self.ws.cov[f] = 0.0;
             match self.opts.model {
                 Model::Calibrated => {
-                    let frac = cov * weight / self.solid_angle(f);
+                    // What the triangles leave open of the face is all a strand there can
+                    // cover (`line` and `caps` drop coverage along a triangle).
+                    let open = if hide { 1.0 - self.ws.tri_cov[f] } else { 1.0 };
+                    let frac = cov * weight / (self.solid_angle(f) * open);
                     self.ws.vis[f] *= 1.0 - seg.opacity * frac.min(1.0);
                 }
                 Model::Paper { .. } => {

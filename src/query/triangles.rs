@@ -163,10 +163,17 @@ impl Query<'_> {
         best
     }
 
-    /// Whether strand coverage at tangent-plane point `m`, depth `z`, in `face` lies behind an
-    /// opaque triangle (asked only where the triangles cover the face in part).
-    pub(super) fn hidden(&mut self, face: usize, m: Vec2, z: f32) -> bool {
-        self.first_hit(split_face(face, self.faces).0, m, z, true) < z
+    /// Whether an opaque triangle lies along the direction of tangent-plane point `m` in
+    /// `face`, in front of strand coverage there or behind it (asked only where the triangles
+    /// cover the face in part): that direction is blocked either way.
+    pub(super) fn over_triangle(&mut self, face: usize, m: Vec2) -> bool {
+        self.blocked(split_face(face, self.faces).0, m)
+    }
+
+    /// Whether the direction of tangent-plane point `m` in hemisphere `hemi` meets a counted
+    /// triangle.
+    pub(super) fn blocked(&mut self, hemi: usize, m: Vec2) -> bool {
+        self.first_hit(hemi, m, f32::INFINITY, true) < f32::INFINITY
     }
 
     /// Distance along the direction of tangent-plane point `m` in hemisphere `hemi` to the

@@ -28,6 +28,16 @@ pub struct Workspace {
     pub(crate) near: std::collections::BinaryHeap<(u32, u32, u32)>,
     /// The density far field's cone steps for the current point.
     pub(super) cone: crate::density::ConeSchedule,
+    /// Each face's far field before any is split.
+    pub(super) cone_depth: Vec<super::cones::FaceDepth>,
+    /// [`Options::cone_split`](super::Options::cone_split): the cones of a level left to
+    /// split, those of the next, the narrower cones' steps, each split face's transmittance
+    /// summed over its open pieces with their share of it, and the faces split.
+    pub(super) split: Vec<super::cones::Cone>,
+    pub(super) split_next: Vec<super::cones::Cone>,
+    pub(super) cone_split: crate::density::ConeSchedule,
+    pub(super) split_through: Vec<[f32; 2]>,
+    pub(super) split_faces: Vec<u32>,
     /// Strands whose capsule holds the point (see [`Query::enclosing`](super::Query::enclosing)).
     pub(super) enclosing: Vec<u32>,
 }

@@ -269,6 +269,7 @@ static void test_options_default(void) {
     CHECK(o.density_beyond == 0.0f);
     CHECK(o.near_segments == 0);
     CHECK(o.subdivision == 1);
+    CHECK(o.cone_split == (float)IGLOO_DEFAULT_CONE_SPLIT);
     igloo_visibility_options_default(NULL); /* a no-op */
     passed++;
 }
@@ -283,11 +284,12 @@ static IglooVisibilityOptions options_with(int field, float value) {
     case 2: o.distance_selection = value; break;
     case 3: o.max_distance = value; break;
     case 4: o.far_field = value; break;
-    default: o.density_beyond = value; break;
+    case 5: o.density_beyond = value; break;
+    default: o.cone_split = value; break;
     }
     return o;
 }
-#define OPTION_FLOATS 6
+#define OPTION_FLOATS 7
 
 /* ---- igloo_visibility ------------------------------------------------------------------- */
 
@@ -569,10 +571,11 @@ static void test_visibility_errors(void) {
                   IGLOO_ERROR_INVALID_ARGUMENT);
     }
     {
-        const float fields[7][2] = {
+        const float fields[8][2] = {
             {0, -1.0f}, {1, 0.0f}, {1, 1.5f}, {2, -1.0f}, {3, 0.0f}, {4, -2.0f}, {5, -0.5f},
+            {6, -0.01f},
         };
-        for (i = 0; i < 7; i++) {
+        for (i = 0; i < 8; i++) {
             o = options_with((int)fields[i][0], fields[i][1]);
             VIS_FAILS(igloo_visibility(layout64, origin, up, &seg, 1, &o, out_vis, out_dir, F),
                       IGLOO_ERROR_INVALID_ARGUMENT);

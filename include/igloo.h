@@ -170,7 +170,7 @@
 
 /**
  * `IglooVisibilityOptions::cone_split`'s default: a cone whose spread of depths raises its
- * transmittance by more than 0.01, or that bends against its neighbours' by 0.3, is split.
+ * transmittance by more than 0.01, or that bends against its neighbours' by 0.6, is split.
  */
 #define IGLOO_DEFAULT_CONE_SPLIT 0.01
 

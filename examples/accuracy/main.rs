@@ -162,7 +162,7 @@ const GROUPS: &[Group] = &[
                 "GAP|off",
                 "trace a far-field cone that may hide an edge again as narrower cones: one \
                  whose spread of depths raises its transmittance by more than GAP (0 to 1), or \
-                 that bends against its neighbours' by 30 times that",
+                 that bends against its neighbours' by 60 times that",
             )
             .default("0.01"),
         ],

@@ -200,7 +200,7 @@ const GROUPS: &[Group] = &[
                 "with --density: trace a far-field cone that may hide an edge (a lock's, a \
                  coat's silhouette) again as narrower cones, where its spread of depths raises \
                  its transmittance by more than GAP (0 to 1) or it bends against its \
-                 neighbours' by 30 times that",
+                 neighbours' by 60 times that",
             )
             .default("0.01"),
         ],

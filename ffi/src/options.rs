@@ -125,7 +125,7 @@ pub struct IglooVisibilityOptions {
 }
 
 /// `IglooVisibilityOptions::cone_split`'s default: a cone whose spread of depths raises its
-/// transmittance by more than 0.01, or that bends against its neighbours' by 0.3, is split.
+/// transmittance by more than 0.01, or that bends against its neighbours' by 0.6, is split.
 pub const IGLOO_DEFAULT_CONE_SPLIT: f32 = 0.01;
 
 /// The `size` values this library accepts, oldest first. A new field appends a new entry.

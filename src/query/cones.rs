@@ -26,10 +26,14 @@ const CONE_SKIP: f32 = 1e-3;
 /// then 4 x 4 pieces.
 pub const SPLIT_LEVELS: u32 = 2;
 
-/// [`Options::cone_split`](super::Options::cone_split): a face whose transmittance bends against its neighbours' (the
-/// second difference across it, in either direction) by more than this many times the gap
-/// is split, as are a face's pieces that differ among themselves by as much.
-const SPLIT_CONTRAST: f32 = 30.0;
+/// [`Options::cone_split`](super::Options::cone_split): a face whose transmittance bends
+/// against its neighbours' (the second difference across it, in either direction) by more
+/// than this many times the gap is split, as are a face's pieces that differ among
+/// themselves by as much. At 30 the built-in ball's ground came out as even as the
+/// reference's own noise (8x8 tiles 0.0003), but sparse, thick, opaque twigs (Pixar's) came
+/// out brighter than the reference (their surfaces' bias -0.0006 -> +0.0033); at 60 the
+/// twigs' bias is +0.0013 and the hair scenes keep most of the gain.
+const SPLIT_CONTRAST: f32 = 60.0;
 
 impl Query<'_> {
     /// The far field from a density grid: every face not yet blocked is traced as a cone from

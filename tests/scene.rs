@@ -480,6 +480,47 @@ fn density_far_field_is_close_to_full() {
         .is_err());
 }
 
+/// Split cones (`Options::cone_split`): faces the far field splits are counted as extra cones;
+/// off, none is; and with layouts too fine to cut again (`F · 4` or `F · 16` above the layouts'
+/// limit) the query still answers, close to the same far field unsplit.
+#[test]
+fn split_cones_are_bounded_by_the_layouts_limit() {
+    let (strands, scene, l) = density_fixture();
+    let (surf, strand) = points(&strands, 40);
+    let on = Options {
+        density_beyond: Some(0.15),
+        ..Options::default()
+    };
+    let off = Options {
+        cone_split: None,
+        ..on
+    };
+    let mut ws = Workspace::default();
+    let mut v = vec![0.0; 2 * 32768];
+    let cones = |o: &Options, l: &Layout, ws: &mut Workspace, v: &mut [f32]| -> u64 {
+        surf.iter()
+            .chain(&strand)
+            .map(|p| scene.visibility(l, *p, o, ws, v).unwrap().cones as u64)
+            .sum()
+    };
+    assert!(cones(&on, &l, &mut ws, &mut v) > cones(&off, &l, &mut ws, &mut v));
+    for faces in [8192, 32768] {
+        let fine = Layout::new(LayoutParams::new(faces)).unwrap();
+        for p in surf.iter().chain(&strand).step_by(8) {
+            let n = fine.face_count() * p.hemispheres();
+            scene.visibility(&fine, *p, &on, &mut ws, &mut v).unwrap();
+            let split: Vec<f32> = v[..n].to_vec();
+            scene.visibility(&fine, *p, &off, &mut ws, &mut v).unwrap();
+            assert!(split.iter().all(|x| (0.0..=1.0).contains(x)), "F = {faces}");
+            let (a, b) = (
+                ambient_occlusion(&fine, *p, &split),
+                ambient_occlusion(&fine, *p, &v[..n]),
+            );
+            assert!((a - b).abs() < 0.05, "F = {faces}: AO {a} split, {b} not");
+        }
+    }
+}
+
 /// `near_segments`: a cap above every point's count changes nothing, bit for bit; a small cap
 /// projects at most that many segments, moves the far field nearer, and stays close to the
 /// full computation; without `density_beyond` it is an error.

@@ -22,9 +22,9 @@ const CONE_STEP: f32 = 1.0;
 /// Density far field: faces whose visibility the near field leaves below this are not traced.
 const CONE_SKIP: f32 = 1e-3;
 
-/// [`Options::cone_split`](super::Options::cone_split): how many times a face's cone is halved at most, into 2 x 2 and
-/// then 4 x 4 pieces.
-pub const SPLIT_LEVELS: u32 = 2;
+/// [`Options::cone_split`](super::Options::cone_split): how many times a face's cone is
+/// halved at most, into 2 x 2 and then 4 x 4 pieces.
+const SPLIT_LEVELS: u32 = 2;
 
 /// [`Options::cone_split`](super::Options::cone_split): a face whose transmittance bends
 /// against its neighbours' (the second difference across it, in either direction) by more
@@ -109,6 +109,7 @@ impl Query<'_> {
                     hemi: hemi as u8,
                     occluded: tri_cov > 0.0,
                     weight: 1.0,
+                    through: 1.0,
                 };
                 lanes.push(cone, v, to, at);
                 self.stats.cones += 1;
@@ -134,6 +135,7 @@ impl Query<'_> {
                     hemi: hemi as u8,
                     occluded: d.occluded,
                     weight: 1.0,
+                    through: (-d.depth).exp(),
                 });
             } else {
                 self.ws.tau[f] += d.depth;
@@ -185,7 +187,12 @@ impl Query<'_> {
         while !pending.is_empty() {
             level += 1;
             let Ok(sub) = layout.subdivision(2) else {
-                // The layouts' limit of faces: the faces left keep their own depth.
+                // The layouts' limit of faces: the cones left keep their own transmittance.
+                for c in pending.iter() {
+                    let s = &mut through[c.face as usize];
+                    s[0] += c.weight * c.through;
+                    s[1] += c.weight;
+                }
                 break;
             };
             let piece_angle = angle / (1u32 << level) as f32;
@@ -225,7 +232,7 @@ impl Query<'_> {
                         hi - lo > SPLIT_CONTRAST * gap || t - (-mean).exp() > gap
                     });
                     if again {
-                        next.push(p);
+                        next.push(Cone { through: t, ..p });
                     } else {
                         let s = &mut through[p.face as usize];
                         s[0] += p.weight * t;
@@ -236,6 +243,7 @@ impl Query<'_> {
             std::mem::swap(pending, &mut next);
             layout = &sub.layout;
         }
+        // A face whose every piece met a triangle keeps its own depth.
         for &f in &faces {
             let f = f as usize;
             let [t, open] = through[f];
@@ -275,8 +283,9 @@ impl FaceDepth {
         occluded: false,
     };
 
-    /// Whether the face's cone may hide an edge, with [`Options::cone_split`](super::Options::cone_split)'s `gap`: its
-    /// depths spread so widely that the spread raises its transmittance by more than `gap`;
+    /// Whether the face's cone may hide an edge, with
+    /// [`Options::cone_split`](super::Options::cone_split)'s `gap`: its depths spread so
+    /// widely that the spread raises its transmittance by more than `gap`;
     /// or its transmittance bends against its neighbours' (in `depth` from `base`) by more
     /// than [`SPLIT_CONTRAST`] times that, in its ring or across the rings (a straight ramp
     /// does not, and its mean is right); or triangles cover it in part and its cone loses
@@ -322,6 +331,8 @@ pub(super) struct Cone {
     occluded: bool,
     /// A piece's share of its face's solid angle.
     weight: f32,
+    /// Its transmittance, once traced.
+    through: f32,
 }
 
 /// Cones waiting to be traced together.

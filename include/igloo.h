@@ -132,8 +132,9 @@
 #define IGLOO_FIXED_FRAME 8
 
 /**
- * Flag: count strand coverage that lies behind an opaque triangle in the same face. Without it
- * (the default) strands hidden behind a triangle do not darken that face twice.
+ * Flag: count strand coverage that lies along an opaque triangle in the same face (in front
+ * of it or behind it), against the whole face. Without it (the default) such strands do not
+ * darken that face twice, and the others count against the part the triangles leave open.
  */
 #define IGLOO_COUNT_HIDDEN_STRANDS 16
 

@@ -173,108 +173,107 @@ fn tangent_plane_lookup_matches_spherical_angles() {
     }
 }
 
+/// Both constructions at a range of face counts, with the count asked for.
+fn both_constructions() -> impl Iterator<Item = (u32, Layout)> {
+    [1, 2, 7, 64, 256, 1024].into_iter().flat_map(|f| {
+        [Construction::Exact, Construction::Paper].map(move |construction| {
+            let params = LayoutParams {
+                construction,
+                ..LayoutParams::new(f)
+            };
+            (f, Layout::new(params).unwrap())
+        })
+    })
+}
+
 /// A subdivision tiles each face with `n²` sub-faces of exactly a `1/n²` share of its solid
 /// angle, each inside it: every direction's sub-face has that direction's face as its parent.
 #[test]
 fn subdivision_nests_equal_sub_faces_in_each_face() {
-    for f in [1, 2, 7, 64, 256, 1024] {
-        for construction in [Construction::Exact, Construction::Paper] {
-            let l = Layout::new(LayoutParams {
-                construction,
-                ..LayoutParams::new(f)
-            })
-            .unwrap();
-            for n in 2..=igloo::MAX_SUBDIVISION {
-                if l.face_count() * (n * n) as usize > igloo::MAX_FACES as usize {
-                    assert!(l.subdivision(n).is_err());
-                    continue;
-                }
-                let sub = l.subdivision(n).unwrap();
-                let per = (n * n) as usize;
-                assert_eq!(sub.layout.face_count(), l.face_count() * per);
-                let mut seen = vec![0u32; sub.layout.face_count()];
-                for (c, face) in l.faces().iter().enumerate() {
-                    let kids = sub.children_of(c);
-                    let sum: f64 = kids
-                        .iter()
-                        .map(|&k| sub.layout.faces()[k as usize].solid_angle as f64)
-                        .sum();
-                    let want = face.solid_angle as f64;
-                    assert!(((sum - want) / want).abs() < 1e-5, "F={f} n={n} face {c}");
-                    for &k in kids {
-                        seen[k as usize] += 1;
-                        assert_eq!(sub.parent[k as usize] as usize, c);
-                        let got = sub.layout.faces()[k as usize].solid_angle as f64;
-                        assert!(((got * per as f64 - want) / want).abs() < 1e-5);
-                    }
-                }
-                assert!(seen.iter().all(|&s| s == 1), "F={f} n={n}: not a partition");
-                // Directions spread over the hemisphere: the parent of the sub-face holding
-                // each is the face holding it (the sub-faces lie inside their faces).
-                for i in 0..4000u32 {
-                    let z = 1.0 - (i as f32 + 0.5) / 4000.0;
-                    let a = i as f32 * 2.399_963;
-                    let r = (1.0 - z * z).sqrt();
-                    let d = Vec3::new(r * a.cos(), r * a.sin(), z);
-                    let fine = sub.layout.face_of_direction(d);
-                    assert_eq!(
-                        sub.parent[fine] as usize,
-                        l.face_of_direction(d),
-                        "F={f} n={n} direction {d}"
-                    );
+    for (f, l) in both_constructions() {
+        for n in 2..=igloo::MAX_SUBDIVISION {
+            if l.face_count() * (n * n) as usize > igloo::MAX_FACES as usize {
+                assert!(l.subdivision(n).is_err());
+                continue;
+            }
+            let sub = l.subdivision(n).unwrap();
+            let per = (n * n) as usize;
+            assert_eq!(sub.layout.face_count(), l.face_count() * per);
+            let mut seen = vec![0u32; sub.layout.face_count()];
+            for (c, face) in l.faces().iter().enumerate() {
+                let kids = sub.children_of(c);
+                let sum: f64 = kids
+                    .iter()
+                    .map(|&k| sub.layout.faces()[k as usize].solid_angle as f64)
+                    .sum();
+                let want = face.solid_angle as f64;
+                assert!(((sum - want) / want).abs() < 1e-5, "F={f} n={n} face {c}");
+                for &k in kids {
+                    seen[k as usize] += 1;
+                    assert_eq!(sub.parent[k as usize] as usize, c);
+                    let got = sub.layout.faces()[k as usize].solid_angle as f64;
+                    assert!(((got * per as f64 - want) / want).abs() < 1e-5);
                 }
             }
-            assert!(l.subdivision(1).is_err() && l.subdivision(5).is_err());
+            assert!(seen.iter().all(|&s| s == 1), "F={f} n={n}: not a partition");
+            // Directions spread over the hemisphere: the parent of the sub-face holding
+            // each is the face holding it (the sub-faces lie inside their faces).
+            for i in 0..4000u32 {
+                let z = 1.0 - (i as f32 + 0.5) / 4000.0;
+                let a = i as f32 * 2.399_963;
+                let r = (1.0 - z * z).sqrt();
+                let d = Vec3::new(r * a.cos(), r * a.sin(), z);
+                let fine = sub.layout.face_of_direction(d);
+                assert_eq!(
+                    sub.parent[fine] as usize,
+                    l.face_of_direction(d),
+                    "F={f} n={n} direction {d}"
+                );
+            }
         }
+        assert!(l.subdivision(1).is_err() && l.subdivision(5).is_err());
     }
 }
 
 #[test]
 fn neighbours_lie_beside_each_face() {
-    for f in [1, 2, 7, 64, 256, 1024] {
-        for construction in [Construction::Exact, Construction::Paper] {
-            let l = Layout::new(LayoutParams {
-                construction,
-                ..LayoutParams::new(f)
-            })
-            .unwrap();
-            let rings = l.rings().len();
-            for face in 0..l.face_count() {
-                let n = l.neighbours(face).map(|n| n as usize);
-                assert!(n.iter().all(|&g| g < l.face_count()), "F={f} face {face}");
-                let ring = l.ring_of_face(face);
-                let k = l.rings()[ring].faces as usize;
-                let first = l.rings()[ring].first_face as usize;
-                let d = l.faces()[face].direction;
-                if k == 1 {
-                    // The cap's: the next ring's faces a quarter turn apart (itself alone).
-                    for &g in &n {
-                        assert!(g == face || l.ring_of_face(g) == ring + 1, "F={f} cap {g}");
-                    }
-                    continue;
+    for (f, l) in both_constructions() {
+        let rings = l.rings().len();
+        for face in 0..l.face_count() {
+            let n = l.neighbours(face).map(|n| n as usize);
+            assert!(n.iter().all(|&g| g < l.face_count()), "F={f} face {face}");
+            let ring = l.ring_of_face(face);
+            let k = l.rings()[ring].faces as usize;
+            let first = l.rings()[ring].first_face as usize;
+            let d = l.faces()[face].direction;
+            if k == 1 {
+                // The cap's: the next ring's faces a quarter turn apart (itself alone).
+                for &g in &n {
+                    assert!(g == face || l.ring_of_face(g) == ring + 1, "F={f} cap {g}");
                 }
-                // Beside it in its ring, one sector either way.
-                let j = face - first;
-                assert_eq!(n[0], first + (j + k - 1) % k, "F={f} face {face}");
-                assert_eq!(n[1], first + (j + 1) % k, "F={f} face {face}");
-                // Inside and outside: the faces of the rings around it at its centre's azimuth.
-                let at = |g: usize, r: usize| {
-                    let lifted = Vec3::new(d.x, d.y, 0.0).normalize();
-                    let c = 0.5 * (l.rings()[r].cos_inner + l.rings()[r].cos_outer);
-                    let s = (1.0 - c * c).sqrt() as f32;
-                    let probe = Vec3::new(lifted.x * s, lifted.y * s, c as f32);
-                    assert_eq!(g, l.face_of_direction(probe), "F={f} face {face} ring {r}");
-                };
-                if ring == 0 {
-                    assert_eq!(n[2], face, "F={f}: the first ring has none inside");
-                } else {
-                    at(n[2], ring - 1);
-                }
-                if ring + 1 < rings {
-                    at(n[3], ring + 1);
-                } else {
-                    assert_eq!(n[3], face, "F={f}: the horizon's ring has none outside");
-                }
+                continue;
+            }
+            // Beside it in its ring, one sector either way.
+            let j = face - first;
+            assert_eq!(n[0], first + (j + k - 1) % k, "F={f} face {face}");
+            assert_eq!(n[1], first + (j + 1) % k, "F={f} face {face}");
+            // Inside and outside: the faces of the rings around it at its centre's azimuth.
+            let at = |g: usize, r: usize| {
+                let lifted = Vec3::new(d.x, d.y, 0.0).normalize();
+                let c = 0.5 * (l.rings()[r].cos_inner + l.rings()[r].cos_outer);
+                let s = (1.0 - c * c).sqrt() as f32;
+                let probe = Vec3::new(lifted.x * s, lifted.y * s, c as f32);
+                assert_eq!(g, l.face_of_direction(probe), "F={f} face {face} ring {r}");
+            };
+            if ring == 0 {
+                assert_eq!(n[2], face, "F={f}: the first ring has none inside");
+            } else {
+                at(n[2], ring - 1);
+            }
+            if ring + 1 < rings {
+                at(n[3], ring + 1);
+            } else {
+                assert_eq!(n[3], face, "F={f}: the horizon's ring has none outside");
             }
         }
     }

@@ -473,27 +473,23 @@ fn strand_point_ignores_its_own_strand() {
     assert!(out.iter().any(|&v| v < 1.0));
 }
 
+/// A two-sided square of half-side `h` at height `z`, facing the origin, as two triangles.
+fn square(h: f32, z: f32) -> [Triangle; 2] {
+    let q = [
+        Vec3::new(-h, -h, z),
+        Vec3::new(h, -h, z),
+        Vec3::new(h, h, z),
+        Vec3::new(-h, h, z),
+    ];
+    [[q[0], q[2], q[1]], [q[0], q[3], q[2]]].map(|v| Triangle { v, two_sided: true })
+}
+
 #[test]
 fn opaque_triangle_hides_strands_behind_it() {
     let l = layout(256);
     let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Z);
     // A small square at height 1 partly covering a few faces, and a strand behind it at height 2.
-    let q = [
-        Vec3::new(-0.05, -0.05, 1.0),
-        Vec3::new(0.05, -0.05, 1.0),
-        Vec3::new(0.05, 0.05, 1.0),
-        Vec3::new(-0.05, 0.05, 1.0),
-    ];
-    let tris = [
-        Triangle {
-            v: [q[0], q[2], q[1]],
-            two_sided: true,
-        },
-        Triangle {
-            v: [q[0], q[3], q[2]],
-            two_sided: true,
-        },
-    ];
+    let tris = square(0.05, 1.0);
     let seg = Segment {
         p0: Vec3::new(-0.04, 0.0, 2.0),
         p1: Vec3::new(0.04, 0.01, 2.0),
@@ -519,22 +515,7 @@ fn a_strand_in_front_of_a_triangle_darkens_only_what_the_triangle_leaves_open() 
     let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Z);
     // A square at height 2 covering a few faces in part, and a strand in front of it at
     // height 1 that reaches past its edge on one side.
-    let q = [
-        Vec3::new(-0.1, -0.1, 2.0),
-        Vec3::new(0.1, -0.1, 2.0),
-        Vec3::new(0.1, 0.1, 2.0),
-        Vec3::new(-0.1, 0.1, 2.0),
-    ];
-    let tris = [
-        Triangle {
-            v: [q[0], q[2], q[1]],
-            two_sided: true,
-        },
-        Triangle {
-            v: [q[0], q[3], q[2]],
-            two_sided: true,
-        },
-    ];
+    let tris = square(0.1, 2.0);
     let inside = Segment {
         p0: Vec3::new(-0.04, 0.0, 1.0),
         p1: Vec3::new(0.04, 0.01, 1.0),

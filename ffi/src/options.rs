@@ -21,8 +21,9 @@ pub const IGLOO_COVERAGE_EVEN: u32 = 4;
 /// it the frame is turned by an angle hashed from the point's position and `seed` (the paper's
 /// anti-aliasing), so face edges do not line up from pixel to pixel.
 pub const IGLOO_FIXED_FRAME: u32 = 8;
-/// Flag: count strand coverage that lies behind an opaque triangle in the same face. Without it
-/// (the default) strands hidden behind a triangle do not darken that face twice.
+/// Flag: count strand coverage that lies along an opaque triangle in the same face (in front
+/// of it or behind it), against the whole face. Without it (the default) such strands do not
+/// darken that face twice, and the others count against the part the triangles leave open.
 pub const IGLOO_COUNT_HIDDEN_STRANDS: u32 = 16;
 /// Flag: with `subdivision` above 1 and `density_beyond` on, trace the density far field's
 /// cones per sub-face too (narrower cones, about `subdivision²` times the far field's cost).

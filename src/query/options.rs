@@ -66,7 +66,7 @@ pub const PRESET_NEAR_SEGMENTS: u32 = 64;
 pub const PRESET_DENSITY_BEYOND: f32 = 0.1 / 1.8;
 
 /// [`Options::cone_split`]'s default: cones whose spread of depths raises their
-/// transmittance by more than 0.01 are split.
+/// transmittance by more than 0.01, or that bend against their neighbours' by 0.6, are split.
 pub const PRESET_CONE_SPLIT: f32 = 0.01;
 
 /// Options of a visibility query. `Default` gives the calibrated, exact, full computation.
@@ -107,7 +107,10 @@ pub struct Options {
     pub seed: u32,
     /// Turn each point's frame about its axis by a hashed angle (the paper's anti-aliasing).
     pub rotate_frame: bool,
-    /// Do not count strand coverage behind an opaque triangle in the same face.
+    /// In a face the triangles cover in part, count strand coverage only along directions no
+    /// opaque triangle blocks (in front of the strand or behind it), against the part of the
+    /// face they leave open. Off: every strand counts against the whole face, on top of the
+    /// triangles.
     pub occluders_hide_strands: bool,
     /// Measure coverage on each face cut into `n x n` sub-faces
     /// ([`Layout::subdivision`](crate::Layout::subdivision)) and return each face's mean over
@@ -122,13 +125,16 @@ pub struct Options {
     /// darker than the mean of `exp(-depth)` over clumped hair with gaps, and narrower cones
     /// close most of that gap, at about `n²` times the far field's cost.
     pub fine_cones: bool,
-    /// With `density_beyond`: a face's cone whose depth varies so much across it that the
-    /// variation raises its transmittance by more than this (its gamma of depths against
-    /// `exp(-mean depth)`) is traced again as the four cones of its 2 x 2 sub-faces, and
-    /// those in turn (to 4 x 4 pieces), and the face gets their mean transmittance. Such
-    /// variation has a shape (the edge of a lock, the silhouette of a dense coat) that a
-    /// distribution of depths without order misses, and narrower cones resolve. `None` is off.
-    /// Default [`PRESET_CONE_SPLIT`].
+    /// With `density_beyond`: a face's cone that may hide an edge is traced again as the four
+    /// cones of its 2 x 2 sub-faces, and those again where they differ among themselves by
+    /// 60 times this (to 4 x 4 pieces), and the face gets their mean transmittance. A cone may
+    /// hide an edge where its depth varies so much across it that the variation raises its
+    /// transmittance by more than this (its gamma of depths against `exp(-mean depth)`),
+    /// where its transmittance bends against its neighbours' by 60 times this, or where
+    /// triangles cover it in part and it stopped at one; each weighed by the face's
+    /// near-field visibility. Such variation has a shape (the edge of a lock, the rim of a
+    /// dense coat against the sky) that a distribution of depths without order misses, and
+    /// narrower cones resolve it. `None` is off. Default [`PRESET_CONE_SPLIT`].
     pub cone_split: Option<f32>,
 }
 

@@ -61,7 +61,7 @@ impl Query<'_> {
         let keep = |lanes: &mut Lanes, depth: &mut [FaceDepth]| {
             for (c, mean, d) in lanes.trace(grid, x, &schedule) {
                 let face = &mut depth[c.face as usize];
-                (face.depth, face.mean) = (d, mean);
+                (face.depth, face.mean, face.through) = (d, mean, (-d).exp());
             }
         };
         for hemi in 0..self.hemispheres() {
@@ -135,7 +135,7 @@ impl Query<'_> {
                     hemi: hemi as u8,
                     occluded: d.occluded,
                     weight: 1.0,
-                    through: (-d.depth).exp(),
+                    through: d.through,
                 });
             } else {
                 self.ws.tau[f] += d.depth;
@@ -266,6 +266,8 @@ pub(super) struct FaceDepth {
     depth: f32,
     /// Its mean depth (of which `depth` is the gamma's, [`effective_depth`]).
     mean: f32,
+    /// Its transmittance, `exp(-depth)` (NaN: not traced), which its neighbours read too.
+    through: f32,
     /// Its near-field visibility: at most what the far field can change.
     open: f32,
     /// Triangles cover it in part, and its cone stopped at one.
@@ -278,6 +280,7 @@ impl FaceDepth {
     const NONE: FaceDepth = FaceDepth {
         depth: f32::NAN,
         mean: 0.0,
+        through: f32::NAN,
         open: 0.0,
         stopped: false,
         occluded: false,
@@ -298,18 +301,18 @@ impl FaceDepth {
         layout: &Layout,
         face: usize,
     ) -> bool {
-        let t = (-self.depth).exp();
+        let t = self.through;
         if self.open * (t - (-self.mean).exp()) > gap
             || (self.stopped && self.open * (1.0 - t) > gap)
         {
             return true;
         }
         let n = layout.neighbours(face).map(|n| {
-            let d = depth[base + n as usize].depth;
-            if d.is_nan() {
+            let other = depth[base + n as usize].through;
+            if other.is_nan() {
                 t
             } else {
-                (-d).exp()
+                other
             }
         });
         let bend = (n[0] + n[1] - 2.0 * t)

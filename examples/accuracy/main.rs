@@ -411,13 +411,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             "--image" => a.image = args::size_or_off(flag, v, MAX_SIDE)?,
             "--hair-opacity" => a.hair_opacity = Some(args::number(flag, v, 0.0, 1.0)?),
             "--subdivision" => a.subdivision = args::whole(flag, v, 1, igloo::MAX_SUBDIVISION)?,
-            "--cone-split" => {
-                a.cone_split = if args::is_off(v) {
-                    None
-                } else {
-                    Some(args::number(flag, v, 0.0, 1.0)?)
-                }
-            }
+            "--cone-split" => a.cone_split = args::number_or_off(flag, v, 0.0, 1.0)?,
             "--fine-cones" => a.fine_cones = args::on_off(flag, v)?,
             "--out" => a.out = PathBuf::from(v),
             "--cache" => a.cache = (!args::is_off(v)).then(|| PathBuf::from(v)),

@@ -465,6 +465,21 @@ pub fn number(flag: &str, value: &str, lo: f32, hi: f32) -> Result<f32, Error> {
     }
 }
 
+/// A number in `lo..=hi`, or `off` (`None`).
+pub fn number_or_off(flag: &str, value: &str, lo: f32, hi: f32) -> Result<Option<f32>, Error> {
+    if is_off(value) {
+        return Ok(None);
+    }
+    match value.parse::<f32>() {
+        Ok(x) if (lo..=hi).contains(&x) => Ok(Some(x)),
+        _ => Err(bad_value(
+            flag,
+            format_args!("a number from {lo} to {hi}, or off"),
+            value,
+        )),
+    }
+}
+
 /// A finite number above 0, or `off` (`None`).
 pub fn positive_or_off(flag: &str, value: &str) -> Result<Option<f32>, Error> {
     if is_off(value) {

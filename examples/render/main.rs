@@ -432,13 +432,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             "--far-field" => a.far_field = args::positive_or_off(flag, v)?,
             "--subdivision" => a.subdivision = args::whole(flag, v, 1, igloo::MAX_SUBDIVISION)?,
             "--fine-cones" => a.fine_cones = args::on_off(flag, v)?,
-            "--cone-split" => {
-                a.cone_split = if args::is_off(v) {
-                    None
-                } else {
-                    Some(args::number(flag, v, 0.0, 1.0)?)
-                }
-            }
+            "--cone-split" => a.cone_split = args::number_or_off(flag, v, 0.0, 1.0)?,
             "--threads" => a.threads = Some(args::whole(flag, v, 1, MAX_THREADS)?),
             "--out" => a.outs.push(output::parse_out(flag, v)?),
             _ => unreachable!("{flag} is in GROUPS but not parsed"),

@@ -253,12 +253,6 @@ pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, F
             o.paper_strength
         )));
     }
-    if !(o.cone_split >= 0.0 && o.cone_split.is_finite()) {
-        return Err(Failure::invalid(format!(
-            "options->cone_split must be finite and >= 0 (0 = off), got {}",
-            o.cone_split
-        )));
-    }
     let off_or = |x: f32| (x != 0.0).then_some(x);
     let options = Options {
         model: if o.flags & IGLOO_MODEL_PAPER != 0 {

@@ -325,8 +325,16 @@ typedef struct IglooScene IglooScene;
 /**
  * How a cache places and keeps its records. Fill with `igloo_cache_options_default`, then
  * change what you need.
+ *
+ * `size` must be `sizeof(IglooCacheOptions)` as your header declares it: later versions of
+ * the library append fields, and read an older struct with the defaults for the fields it
+ * lacks.
  */
 typedef struct IglooCacheOptions {
+  /**
+   * `sizeof(IglooCacheOptions)`.
+   */
+  uint32_t size;
   /**
    * At most this many bins per ring of faces in a strand record (1 or more; default 8):
    * what a strand sample's material is evaluated over, each bin as one direction. A
@@ -710,7 +718,8 @@ uint32_t igloo_version_number(void);
 const char *igloo_last_error_message(void);
 
 /**
- * Writes the default cache options to `*out` (nothing for NULL).
+ * Writes the default cache options to `*out`, `size = sizeof(IglooCacheOptions)` (nothing
+ * for NULL).
  *
  * # Safety
  * `out` must be NULL or writable.
@@ -729,14 +738,16 @@ void igloo_cache_options_default(struct IglooCacheOptions *out);
  *
  * Returns `IGLOO_ERROR_NULL_POINTER` for a NULL `scene`, `layout`, `lighting` or
  * `out_cache`; `IGLOO_ERROR_INVALID_ARGUMENT` for bad options (`IGLOO_STRAND_POINT` set:
- * the cache knows which samples are strands), `azimuth_bins` 0, `refine` above 8, a
- * negative or NaN `contrast` or `strand_contrast`, or a
+ * the cache knows which samples are strands), a `cache_options->size` this library does not
+ * know, `azimuth_bins` 0, `refine` above 8, a negative or NaN `contrast` or
+ * `strand_contrast`, or a
  * `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
  * Thread-safe.
  *
  * # Safety
  * `scene`, `layout` and `lighting` must be NULL or live; `options` NULL or a readable options
- * struct of its `size`; `cache_options` NULL or readable; `out_cache` NULL or writable.
+ * struct of its `size`; `cache_options` NULL or a readable cache options struct of its `size`;
+ * `out_cache` NULL or writable.
  */
 enum IglooStatus igloo_cache_new(const struct IglooScene *scene,
                                  const struct IglooLayout *layout,

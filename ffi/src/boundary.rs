@@ -204,6 +204,43 @@ pub(crate) unsafe fn array<'a, T>(
     Ok(unsafe { std::slice::from_raw_parts(ptr, count) })
 }
 
+/// A struct versioned by its leading `u32` size, read over `value` (its defaults): an older
+/// caller's struct is shorter, and the fields it lacks keep their defaults. `known` lists the
+/// sizes this library accepts, oldest first; `fill` says how to set the size, for the error.
+/// NULL is refused.
+///
+/// # Safety
+/// `T` must be `repr(C)`, begin with its `u32` size, and hold only plain numbers (any bytes are
+/// a value of it). When `ptr` is not NULL it must point to at least `ptr->size` readable bytes.
+pub(crate) unsafe fn read_sized<T: Copy>(
+    ptr: *const T,
+    name: &str,
+    known: &[usize],
+    fill: &str,
+    mut value: T,
+) -> Result<T, Failure> {
+    if ptr.is_null() {
+        return Err(Failure::null(format!("{name} is NULL")));
+    }
+    if !ptr.is_aligned() {
+        return Err(Failure::invalid(format!("{name} is not aligned")));
+    }
+    // SAFETY: every version of the struct begins with its `u32` size.
+    let size = unsafe { ptr.cast::<u32>().read() } as usize;
+    if !known.contains(&size) || size > std::mem::size_of::<T>() {
+        return Err(Failure::invalid(format!(
+            "{name}->size is {size}; this library knows sizes {known:?} ({fill}; a larger \
+             size means a header newer than the library)"
+        )));
+    }
+    // SAFETY: the caller's struct holds `size <= size_of::<T>()` readable bytes, `value` is a
+    // distinct local, and any bytes are a value of `T`.
+    unsafe {
+        std::ptr::copy_nonoverlapping(ptr.cast::<u8>(), (&mut value as *mut T).cast::<u8>(), size)
+    };
+    Ok(value)
+}
+
 /// A read-only C object as a reference; NULL is refused.
 ///
 /// # Safety

@@ -2,7 +2,9 @@
 //! among them) and on each triangle, and read by every sample near them (many samples per pixel at about the cost of
 //! one).
 
-use crate::boundary::{array, boundary, guard, object, out_ptr, with_local, Failure, IglooStatus};
+use crate::boundary::{
+    array, boundary, guard, object, out_ptr, read_sized, with_local, Failure, IglooStatus,
+};
 use crate::layout::IglooLayout;
 use crate::lighting::{unit, IglooLighting};
 use crate::options::{self, IglooVisibilityOptions};
@@ -12,12 +14,19 @@ use crate::visibility::IglooVec3;
 use glam::Vec3;
 use igloo_core::{Cache, CacheOptions, CacheScratch, StrandSample, SurfaceSample};
 use std::cell::RefCell;
+use std::mem::size_of;
 
 /// How a cache places and keeps its records. Fill with `igloo_cache_options_default`, then
 /// change what you need.
+///
+/// `size` must be `sizeof(IglooCacheOptions)` as your header declares it: later versions of
+/// the library append fields, and read an older struct with the defaults for the fields it
+/// lacks.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IglooCacheOptions {
+    /// `sizeof(IglooCacheOptions)`.
+    pub size: u32,
     /// At most this many bins per ring of faces in a strand record (1 or more; default 8):
     /// what a strand sample's material is evaluated over, each bin as one direction. A
     /// record's rings lie about the tangent of its own strand point, not the sample's, so
@@ -83,7 +92,25 @@ pub struct IglooCache {
     inner: Cache,
 }
 
-/// Writes the default cache options to `*out` (nothing for NULL).
+/// The `size` values this library accepts, oldest first. A new field appends a new entry.
+const KNOWN_SIZES: [usize; 1] = [size_of::<IglooCacheOptions>()];
+
+impl Default for IglooCacheOptions {
+    fn default() -> Self {
+        let d = CacheOptions::default();
+        IglooCacheOptions {
+            size: size_of::<IglooCacheOptions>() as u32,
+            azimuth_bins: d.azimuth_bins,
+            refine: d.refine,
+            max_bytes: d.max_bytes as u64,
+            contrast: d.contrast,
+            strand_contrast: d.strand_contrast,
+        }
+    }
+}
+
+/// Writes the default cache options to `*out`, `size = sizeof(IglooCacheOptions)` (nothing
+/// for NULL).
 ///
 /// # Safety
 /// `out` must be NULL or writable.
@@ -91,17 +118,8 @@ pub struct IglooCache {
 pub unsafe extern "C" fn igloo_cache_options_default(out: *mut IglooCacheOptions) {
     guard((), || {
         if let Ok(out) = out_ptr(out, "out") {
-            let d = CacheOptions::default();
             // SAFETY: non-NULL and aligned; the caller promises it is writable.
-            unsafe {
-                out.write(IglooCacheOptions {
-                    azimuth_bins: d.azimuth_bins,
-                    refine: d.refine,
-                    max_bytes: d.max_bytes as u64,
-                    contrast: d.contrast,
-                    strand_contrast: d.strand_contrast,
-                })
-            };
+            unsafe { out.write(IglooCacheOptions::default()) };
         }
     })
 }
@@ -117,14 +135,16 @@ pub unsafe extern "C" fn igloo_cache_options_default(out: *mut IglooCacheOptions
 ///
 /// Returns `IGLOO_ERROR_NULL_POINTER` for a NULL `scene`, `layout`, `lighting` or
 /// `out_cache`; `IGLOO_ERROR_INVALID_ARGUMENT` for bad options (`IGLOO_STRAND_POINT` set:
-/// the cache knows which samples are strands), `azimuth_bins` 0, `refine` above 8, a
-/// negative or NaN `contrast` or `strand_contrast`, or a
+/// the cache knows which samples are strands), a `cache_options->size` this library does not
+/// know, `azimuth_bins` 0, `refine` above 8, a negative or NaN `contrast` or
+/// `strand_contrast`, or a
 /// `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
 /// Thread-safe.
 ///
 /// # Safety
 /// `scene`, `layout` and `lighting` must be NULL or live; `options` NULL or a readable options
-/// struct of its `size`; `cache_options` NULL or readable; `out_cache` NULL or writable.
+/// struct of its `size`; `cache_options` NULL or a readable cache options struct of its `size`;
+/// `out_cache` NULL or writable.
 #[no_mangle]
 pub unsafe extern "C" fn igloo_cache_new(
     scene: *const IglooScene,
@@ -144,7 +164,17 @@ pub unsafe extern "C" fn igloo_cache_new(
         let mut config = if cache_options.is_null() {
             CacheOptions::default()
         } else {
-            let c = unsafe { object(cache_options, "cache_options") }?;
+            // SAFETY: a `repr(C)` struct of plain numbers that begins with its size.
+            let c = unsafe {
+                read_sized(
+                    cache_options,
+                    "cache_options",
+                    &KNOWN_SIZES,
+                    "set it to sizeof(IglooCacheOptions), or fill the struct with \
+                     igloo_cache_options_default",
+                    IglooCacheOptions::default(),
+                )
+            }?;
             CacheOptions {
                 azimuth_bins: c.azimuth_bins,
                 max_bytes: usize::try_from(c.max_bytes).unwrap_or(usize::MAX),

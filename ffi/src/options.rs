@@ -1,6 +1,6 @@
 //! `IglooVisibilityOptions`: how a visibility query is computed, versioned by its `size`.
 
-use crate::boundary::{guard, Failure};
+use crate::boundary::{guard, read_sized, Failure};
 use igloo_core::{CoverageRule, Model, Options, Quality};
 use std::mem::size_of;
 
@@ -215,32 +215,21 @@ pub(crate) struct Query {
 /// `ptr` must be NULL or point to at least `ptr->size` readable bytes whose first field is the
 /// `size`.
 pub(crate) unsafe fn read(ptr: *const IglooVisibilityOptions) -> Result<Query, Failure> {
-    let mut o = IglooVisibilityOptions::default();
-    if !ptr.is_null() {
-        if !ptr.is_aligned() {
-            return Err(Failure::invalid("options is not aligned"));
-        }
-        // SAFETY: every version of the struct begins with its `u32` size.
-        let size = unsafe { ptr.cast::<u32>().read() } as usize;
-        if !KNOWN_SIZES.contains(&size) {
-            return Err(Failure::invalid(format!(
-                "options->size is {size}; this library knows sizes {KNOWN_SIZES:?} \
-                 (set it to sizeof(IglooVisibilityOptions); a larger size means a header newer \
-                 than the library)"
-            )));
-        }
-        // Fields the caller's (older) struct lacks keep their defaults. Every field is a u32 or
-        // an f32, so any bytes are a valid value.
-        // SAFETY: the caller's struct holds `size <= size_of::<IglooVisibilityOptions>()`
-        // readable bytes, and `o` is a distinct local.
+    let o = if ptr.is_null() {
+        IglooVisibilityOptions::default()
+    } else {
+        // SAFETY: a `repr(C)` struct of u32s and f32s that begins with its size; the rest is
+        // the caller's promise above.
         unsafe {
-            std::ptr::copy_nonoverlapping(
-                ptr.cast::<u8>(),
-                (&mut o as *mut IglooVisibilityOptions).cast::<u8>(),
-                size,
+            read_sized(
+                ptr,
+                "options",
+                &KNOWN_SIZES,
+                "set it to sizeof(IglooVisibilityOptions)",
+                IglooVisibilityOptions::default(),
             )
-        };
-    }
+        }?
+    };
     if o.flags & !KNOWN_FLAGS != 0 {
         return Err(Failure::invalid(format!(
             "options->flags has unknown bits 0x{:x}",

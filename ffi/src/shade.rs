@@ -1,7 +1,9 @@
 //! `igloo_shade`: per-face visibility, lighting and a material to the radiance toward the eye;
 //! and `IglooMaterial`, the material as a plain struct versioned by its `size`.
 
-use crate::boundary::{array, boundary, object, out_ptr, with_local, Failure, IglooStatus};
+use crate::boundary::{
+    array, boundary, object, out_ptr, read_sized, with_local, Failure, IglooStatus,
+};
 use crate::layout::IglooLayout;
 use crate::lighting::{unit, IglooLighting};
 use crate::options::{self, IglooVisibilityOptions};
@@ -216,32 +218,17 @@ fn check_kind(kind: u32) -> Result<(), Failure> {
 /// `ptr` must be NULL or point to at least `ptr->size` readable bytes whose first field is the
 /// `size`.
 pub(crate) unsafe fn read_material(ptr: *const IglooMaterial) -> Result<IglooMaterial, Failure> {
-    if ptr.is_null() {
-        return Err(Failure::null("material is NULL"));
-    }
-    if !ptr.is_aligned() {
-        return Err(Failure::invalid("material is not aligned"));
-    }
-    // SAFETY: every version of the struct begins with its `u32` size.
-    let size = unsafe { ptr.cast::<u32>().read() } as usize;
-    if !KNOWN_SIZES.contains(&size) {
-        return Err(Failure::invalid(format!(
-            "material->size is {size}; this library knows sizes {KNOWN_SIZES:?} (set it to \
-             sizeof(IglooMaterial), or fill the struct with igloo_material_default)"
-        )));
-    }
-    let mut m = IglooMaterial::defaults(0);
-    // Fields the caller's (older) struct lacks keep their defaults. Every field is a u32 or an
-    // f32, so any bytes are a valid value.
-    // SAFETY: the caller's struct holds `size <= size_of::<IglooMaterial>()` readable bytes,
-    // and `m` is a distinct local.
-    unsafe {
-        std::ptr::copy_nonoverlapping(
-            ptr.cast::<u8>(),
-            (&mut m as *mut IglooMaterial).cast::<u8>(),
-            size,
+    // SAFETY: a `repr(C)` struct of u32s and f32s that begins with its size; the rest is the
+    // caller's promise above.
+    let m = unsafe {
+        read_sized(
+            ptr,
+            "material",
+            &KNOWN_SIZES,
+            "set it to sizeof(IglooMaterial), or fill the struct with igloo_material_default",
+            IglooMaterial::defaults(0),
         )
-    };
+    }?;
     let kind = m.kind;
     check_kind(kind)?;
     let rgb = |name: &str, c: IglooVec3, max: f32| {

@@ -280,6 +280,7 @@ fuzz_target!(|data: &[u8]| {
     };
     let options = input.options();
     let mut config = IglooCacheOptions {
+        size: 0,
         azimuth_bins: 0,
         refine: 0,
         max_bytes: 0,
@@ -314,6 +315,11 @@ fuzz_target!(|data: &[u8]| {
         1 => 0.0,
         _ => config.contrast,
     };
+    // One input in 16 declares a size this library does not know (3, 19, 35 or 51), again
+    // from what is decoded already.
+    if config.contrast.to_bits() % 16 == 3 {
+        config.size = config.contrast.to_bits() % 64;
+    }
     let new_cache = |config: &IglooCacheOptions| {
         let mut cache = std::ptr::null_mut();
         // SAFETY: live scene, layout and lighting; options and config whole structs.

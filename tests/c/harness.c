@@ -2316,8 +2316,8 @@ static void test_cache(void) {
     /* Defaults, and NULL. */
     memset(&co, 0xCD, sizeof co);
     igloo_cache_options_default(&co);
-    CHECK(co.azimuth_bins == 8 && co.max_bytes == (uint64_t)1 << 30 && co.refine == 2 &&
-          co.contrast == 0.2f && co.strand_contrast == 0.0f);
+    CHECK(co.size == sizeof co && co.azimuth_bins == 8 && co.max_bytes == (uint64_t)1 << 30 &&
+          co.refine == 2 && co.contrast == 0.2f && co.strand_contrast == 0.0f);
     igloo_cache_options_default(NULL);
     igloo_cache_free(NULL);
 
@@ -2331,6 +2331,17 @@ static void test_cache(void) {
     dense.density_beyond = 0.1f;
     EXPECT(igloo_cache_new(tuft_scene, layout64, l, &dense, NULL, &c),
            IGLOO_ERROR_INVALID_ARGUMENT);
+    {
+        /* A size this library does not know: none, a part of the struct, a newer header's. */
+        const uint32_t sizes[] = {0, 4, (uint32_t)offsetof(IglooCacheOptions, max_bytes),
+                                  (uint32_t)sizeof co + 8};
+        for (i = 0; i < (int)(sizeof sizes / sizeof sizes[0]); i++) {
+            co.size = sizes[i];
+            EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c),
+                   IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+        igloo_cache_options_default(&co);
+    }
     co.azimuth_bins = 0;
     EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c), IGLOO_ERROR_INVALID_ARGUMENT);
     igloo_cache_options_default(&co);

@@ -165,6 +165,13 @@ const GROUPS: &[Group] = &[
                  that bends against its neighbours' by 60 times that",
             )
             .default("0.01"),
+            Flag::new(
+                "--near",
+                "N",
+                "the density setting projects at most N segments one by one per point, 1 to \
+                 1048576; in denser hair its far field starts nearer",
+            )
+            .default("64"),
         ],
     },
     Group {
@@ -217,6 +224,8 @@ fn help() -> String {
 const MAX_POINTS: usize = 1 << 22;
 /// Largest accepted ray count per point.
 const MAX_RAYS: u32 = 1 << 22;
+/// Most near segments `--near` takes (as the render host's).
+const MAX_NEAR: u32 = 1 << 20;
 /// Largest accepted image side.
 const MAX_SIDE: u32 = 4096;
 /// Largest accepted thread count.
@@ -266,7 +275,7 @@ const VARIANTS: [(&str, Variant); 6] = [
 ];
 
 impl Variant {
-    fn label(self, unit: f32, strength: Option<f32>) -> String {
+    fn label(self, unit: f32, strength: Option<f32>, near: u32) -> String {
         match self {
             Variant::Exact => "exact".to_string(),
             Variant::Paper => format!(
@@ -275,7 +284,7 @@ impl Variant {
             ),
             Variant::FarField => format!("far-field clusters K={FAR_FIELD}"),
             Variant::Density => format!(
-                "density grid beyond {:.3}, <= {NEAR_SEGMENTS} near segments",
+                "density grid beyond {:.3}, <= {near} near segments",
                 DENSITY_BEYOND * unit
             ),
             Variant::Subsample => format!("§3 subsample {:.0}% strands", 100.0 * STRAND_FRACTION),
@@ -293,7 +302,7 @@ impl Variant {
         )
     }
 
-    fn options(self, unit: f32) -> Options {
+    fn options(self, unit: f32, near: u32) -> Options {
         let base = Options::default();
         match self {
             Variant::Exact | Variant::Paper => base,
@@ -303,12 +312,7 @@ impl Variant {
             },
             Variant::Density => Options {
                 density_beyond: Some(DENSITY_BEYOND * unit),
-                near_segments: Some(
-                    std::env::var("NEAR")
-                        .ok()
-                        .and_then(|v| v.parse().ok())
-                        .unwrap_or(NEAR_SEGMENTS),
-                ),
+                near_segments: Some(near),
                 ..base
             },
             Variant::Subsample => Options {
@@ -352,6 +356,7 @@ struct Args {
     subdivision: u32,
     fine_cones: bool,
     cone_split: Option<f32>,
+    near: u32,
     out: PathBuf,
     cache: Option<PathBuf>,
     threads: Option<usize>,
@@ -373,6 +378,7 @@ impl Default for Args {
             subdivision: 1,
             fine_cones: false,
             cone_split: igloo::Options::default().cone_split,
+            near: NEAR_SEGMENTS,
             out: PathBuf::from("target/accuracy"),
             cache: Some(PathBuf::from("target/accuracy-cache")),
             threads: None,
@@ -412,6 +418,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             "--hair-opacity" => a.hair_opacity = Some(args::number(flag, v, 0.0, 1.0)?),
             "--subdivision" => a.subdivision = args::whole(flag, v, 1, igloo::MAX_SUBDIVISION)?,
             "--cone-split" => a.cone_split = args::number_or_off(flag, v, 0.0, 1.0)?,
+            "--near" => a.near = args::whole(flag, v, 1, MAX_NEAR)?,
             "--fine-cones" => a.fine_cones = args::on_off(flag, v)?,
             "--out" => a.out = PathBuf::from(v),
             "--cache" => a.cache = (!args::is_off(v)).then(|| PathBuf::from(v)),
@@ -920,7 +927,7 @@ fn run(args: &Args) -> Result<(), String> {
             subdivision: args.subdivision,
             fine_cones: args.fine_cones,
             cone_split: args.cone_split,
-            ..v.options(subject.unit)
+            ..v.options(subject.unit, args.near)
         };
         let mut strength = None;
         if *v == Variant::Paper {
@@ -935,7 +942,7 @@ fn run(args: &Args) -> Result<(), String> {
         let got = igloo_ao(&igloo, layout, pts, &opts)?;
         let row = Measured {
             label: {
-                let mut label = v.label(subject.unit, strength);
+                let mut label = v.label(subject.unit, strength, args.near);
                 if args.subdivision > 1 {
                     let n = args.subdivision;
                     label += &format!(", coverage on {n}x{n} sub-faces");
@@ -978,7 +985,7 @@ fn run(args: &Args) -> Result<(), String> {
         subdivision: args.subdivision,
         fine_cones: args.fine_cones,
         cone_split: args.cone_split,
-        ..Variant::Density.options(subject.unit)
+        ..Variant::Density.options(subject.unit, args.near)
     };
     let default_layout = Variant::Density.layout(DEFAULT_FACES)?;
     let default = match default_row {
@@ -991,7 +998,7 @@ fn run(args: &Args) -> Result<(), String> {
     println!();
     println!(
         "equal error: Embree at increasing ray counts (samples independent of the reference's) against igloo's default (F = {DEFAULT_FACES}, {}):",
-        Variant::Density.label(subject.unit, None)
+        Variant::Density.label(subject.unit, None, args.near)
     );
     println!("| estimator | surface mean abs | strand mean abs | all mean abs | time/point surface | strand | all |");
     println!("|---|---:|---:|---:|---:|---:|---:|");
@@ -1176,13 +1183,20 @@ mod tests {
 
     #[test]
     fn parses_flags_and_rejects_bad_values() {
-        let Ok(Command::Run(a)) = parse(&["--points=100", "--faces", "64,256", "--image", "off"])
-        else {
+        let Ok(Command::Run(a)) = parse(&[
+            "--points=100",
+            "--faces",
+            "64,256",
+            "--image",
+            "off",
+            "--near",
+            "256",
+        ]) else {
             panic!("should parse");
         };
         assert_eq!(
-            (a.points, a.faces.clone(), a.image),
-            (100, vec![64, 256], None)
+            (a.points, a.faces.clone(), a.image, a.near),
+            (100, vec![64, 256], None, 256)
         );
         for bad in [
             &["--points", "0"][..],
@@ -1195,6 +1209,7 @@ mod tests {
             &["--image", "0x10"],
             &["--hair-opacity", "2"],
             &["--threads", "0"],
+            &["--near", "0"],
             &["--points"],
             &["--bogus"],
             &["--scene", ""],

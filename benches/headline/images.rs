@@ -1,8 +1,9 @@
 //! Figure 5: whole images at 16 samples per pixel, igloo through its cache and a query per
 //! sample, and the Embree estimator at a ladder of ray counts, each against a converged Embree
-//! image with the same primary samples (256 rays a sample, 4,096 a pixel). The reference is
-//! rendered once and kept under the bench's scratch directory, with the command that made it;
-//! a different command (scene, size, the host's sample count) renders it again.
+//! image with the same primary samples (256 rays a sample, 4,096 a pixel, a sequence of rays
+//! independent of the ladder's). The reference is rendered once and kept under the bench's
+//! scratch directory, with the command that made it; a different command (scene, size, the
+//! host's sample count) renders it again.
 
 use crate::process::{self, RenderTiming, Tools};
 use crate::report::Row;
@@ -13,8 +14,12 @@ use std::path::{Path, PathBuf};
 const SPP: u32 = 16;
 /// Rays per sample of the reference.
 const REFERENCE_RAYS: u32 = 256;
-/// The Embree estimator's ladder, rays per sample.
-const LADDER: [u32; 3] = [4, 16, 64];
+/// The Embree estimator's ladder, rays per sample. Every rung's error, like igloo's, is measured
+/// against the same reference and so holds the reference's own noise (at the top rung, of the
+/// reference's ray count, about as much as its own).
+const LADDER: [u32; 4] = [4, 16, 64, 256];
+/// The reference's sequence of rays (`--rays-seed`), independent of the ladder's (0).
+const REFERENCE_SEED: u32 = 1;
 
 /// The render host's switch for the light between fibers.
 const ONCE: &str = "--multiple-scattering";
@@ -124,6 +129,8 @@ fn reference(tools: &Tools, base: &[String], dir: &Path, key: &str) -> Result<Pa
             "embree",
             "--rays",
             &REFERENCE_RAYS.to_string(),
+            "--rays-seed",
+            &REFERENCE_SEED.to_string(),
         ]
         .map(String::from),
     );

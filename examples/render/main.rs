@@ -222,6 +222,13 @@ const GROUPS: &[Group] = &[
             )
             .default("256"),
             Flag::new(
+                "--rays-seed",
+                "N",
+                "with --estimator embree: which of its independent sequences of rays to \
+                 trace, 0 to 4294967295 (images with other seeds have independent noise)",
+            )
+            .default("0"),
+            Flag::new(
                 "--bounces",
                 "N",
                 "with --estimator embree: each ray a path that scatters off strands and \
@@ -298,6 +305,7 @@ struct Args {
     multiple_scattering: bool,
     estimator: Estimator,
     rays: u32,
+    rays_seed: u32,
     bounces: u32,
     faces: u32,
     far_field: Option<f32>,
@@ -328,6 +336,7 @@ impl Default for Args {
             multiple_scattering: true,
             estimator: Estimator::Igloo,
             rays: 256,
+            rays_seed: 0,
             bounces: 0,
             faces: FACES,
             far_field: None,
@@ -414,6 +423,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
                 )?
             }
             "--rays" => a.rays = args::whole(flag, v, 1, MAX_RAYS)?,
+            "--rays-seed" => a.rays_seed = args::whole(flag, v, 0, u32::MAX)?,
             "--bounces" => a.bounces = args::whole(flag, v, 0, 64)?,
             "--quality" => {
                 a.faces = args::one_of(
@@ -450,6 +460,9 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
     let density_off = "applies only to the density far field, which --density off turns off";
     if given.contains(&"--rays") && a.estimator != Estimator::Embree {
         return Err(usage("--rays: applies only with --estimator embree"));
+    }
+    if given.contains(&"--rays-seed") && a.estimator != Estimator::Embree {
+        return Err(usage("--rays-seed: applies only with --estimator embree"));
     }
     if given.contains(&"--bounces") && a.estimator != Estimator::Embree {
         return Err(usage("--bounces: applies only with --estimator embree"));
@@ -598,7 +611,12 @@ impl Renderer {
         };
         #[cfg(feature = "embree")]
         let embree = match args.estimator {
-            Estimator::Embree => Some(reference::Reference::new(&desc, args.rays, args.bounces)?),
+            Estimator::Embree => Some(reference::Reference::new(
+                &desc,
+                args.rays,
+                args.rays_seed,
+                args.bounces,
+            )?),
             Estimator::Igloo => None,
         };
         let mut scene = Scene::new(desc.strands, triangles).map_err(|e| e.to_string())?;
@@ -1389,6 +1407,8 @@ mod tests {
             &["extra"],
             // Options the others leave without effect.
             &["--rays", "64"],
+            &["--rays-seed", "1"],
+            &["--estimator", "embree", "--rays-seed", "-1"],
             &["--cache-memory", "512"],
             &["--spp", "4", "--cache", "off", "--cache-memory", "512"],
             &["--cache-strands", "lattice"],
@@ -1413,6 +1433,7 @@ mod tests {
         }
         for good in [
             &["--rays", "64", "--estimator", "embree"][..],
+            &["--rays-seed", "4294967295", "--estimator", "embree"],
             &["--density", "off", "--far-field", "1"],
             &["--density", "off", "--near", "off"],
             &["--density", "off", "--cone-split", "off"],
@@ -1574,7 +1595,7 @@ mod tests {
             &help(),
             parse,
             |flag| match flag {
-                "--rays" => vec!["--estimator", "embree"],
+                "--rays" | "--rays-seed" => vec!["--estimator", "embree"],
                 "--bounces" => vec!["--estimator", "embree", "--lighting", "sky"],
                 "--far-field" => vec!["--density", "off"],
                 "--cache-memory" | "--cache-strands" => vec!["--spp", "2"],

@@ -4,7 +4,7 @@
 //! lobe (cosine for surfaces, `sin` to the tangent for strands), each weighted by the material's
 //! scattering over the sample's density times the radiance the ray meets
 //! ([`Lighting::radiance`]); distant lights get one shadow ray each. Deterministic: the sample
-//! sequence is seeded by the point's position bits.
+//! sequence is seeded by the point's position bits and `--rays-seed`.
 //!
 //! With `--bounces N` above 0 each ray is a path instead: where it would be dimmed by strands
 //! or stopped by a surface, it also scatters there (a strand of opacity `a` with probability
@@ -26,10 +26,13 @@ use igloo_embree::{Crossing, EmbreeScene};
 /// `k` samples with `SEED_SHADE + k`.
 const SEED_SHADE: u32 = 0x5eed_0101;
 
-/// The Embree scene, the ray count and the scattering events a path may have.
+/// The Embree scene, the ray count, the sequence of rays and the scattering events a path may
+/// have.
 pub struct Reference {
     scene: EmbreeScene,
     rays: u32,
+    /// Mixed into every point's sample sequence (0: the point's own).
+    seed: u32,
     bounces: u32,
 }
 
@@ -63,12 +66,19 @@ fn uniform(a: u32, b: u32, c: u32) -> f32 {
 }
 
 impl Reference {
-    /// Build Embree's scene from the same strands and triangles igloo gets.
-    pub fn new(desc: &SceneDescription, rays: u32, bounces: u32) -> Result<Reference, String> {
+    /// Build Embree's scene from the same strands and triangles igloo gets; `seed` picks one
+    /// of the independent sequences of rays (0: the default).
+    pub fn new(
+        desc: &SceneDescription,
+        rays: u32,
+        seed: u32,
+        bounces: u32,
+    ) -> Result<Reference, String> {
         let scene = crate::common::scene::embree_scene(desc)?;
         Ok(Reference {
             scene,
             rays,
+            seed,
             bounces,
         })
     }
@@ -89,7 +99,10 @@ impl Reference {
             PointKind::Surface => (None, true),
             PointKind::Strand { strand } => (strand, false),
         };
-        let index = p.x.to_bits() ^ p.y.to_bits().rotate_left(11) ^ p.z.to_bits().rotate_left(22);
+        let index = p.x.to_bits()
+            ^ p.y.to_bits().rotate_left(11)
+            ^ p.z.to_bits().rotate_left(22)
+            ^ self.seed.wrapping_mul(0x9e37_79b9);
         let eps = point_epsilon(p);
         if self.bounces > 0 {
             let mut crossings = Vec::new();
@@ -288,7 +301,7 @@ mod tests {
         let mut warnings = Vec::new();
         let lighting = setup::lighting(&args.lighting, &desc, args.faces, &mut warnings).unwrap();
         let layout = Layout::new(LayoutParams::new(args.faces)).unwrap();
-        let reference = Reference::new(&desc, 1024, 8).unwrap();
+        let reference = Reference::new(&desc, 1024, 0, 8).unwrap();
         let strands = desc.strands.clone();
         let r = Renderer::new(&args, desc, layout, lighting).unwrap();
         let hair = |_: u32| r.hair_material(setup::HAIR_COLOR);

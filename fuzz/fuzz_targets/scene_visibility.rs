@@ -264,7 +264,8 @@ fn reference(
         rotate_frame: o.flags & IGLOO_FIXED_FRAME == 0,
         occluders_hide_strands: o.flags & IGLOO_COUNT_HIDDEN_STRANDS == 0,
         // The caller's struct holds `subdivision` only at the sizes since it was added.
-        subdivision: if o.size as usize > std::mem::offset_of!(IglooVisibilityOptions, subdivision) {
+        subdivision: if o.size as usize > std::mem::offset_of!(IglooVisibilityOptions, subdivision)
+        {
             o.subdivision.max(1)
         } else {
             1

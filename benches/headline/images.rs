@@ -1,6 +1,6 @@
 //! Figure 5: whole images at 16 samples per pixel, igloo through its cache and a query per
 //! sample, and the Embree estimator at a ladder of ray counts, each against a converged Embree
-//! image with the same primary samples (256 rays a sample, 4,096 a pixel, a sequence of rays
+//! image with the same primary samples (1,024 rays a sample, 16,384 a pixel, a sequence of rays
 //! independent of the ladder's). The reference is rendered once and kept under the bench's
 //! scratch directory, with the command that made it; a different command (scene, size, the
 //! host's sample count) renders it again.
@@ -12,11 +12,12 @@ use std::path::{Path, PathBuf};
 
 /// Samples per pixel of every image.
 const SPP: u32 = 16;
-/// Rays per sample of the reference.
-const REFERENCE_RAYS: u32 = 256;
+/// Rays per sample of the reference: four times the ladder's top rung, so that its own noise
+/// is half of that rung's, and under a light (where noise is most of the error) the ladder's
+/// errors and igloo's stand clear of it.
+const REFERENCE_RAYS: u32 = 1024;
 /// The Embree estimator's ladder, rays per sample. Every rung's error, like igloo's, is measured
-/// against the same reference and so holds the reference's own noise (at the top rung, of the
-/// reference's ray count, about as much as its own).
+/// against the same reference and so holds the reference's own noise.
 const LADDER: [u32; 4] = [4, 16, 64, 256];
 /// The reference's sequence of rays (`--rays-seed`), independent of the ladder's (0).
 const REFERENCE_SEED: u32 = 1;

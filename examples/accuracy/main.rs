@@ -224,8 +224,6 @@ fn help() -> String {
 const MAX_POINTS: usize = 1 << 22;
 /// Largest accepted ray count per point.
 const MAX_RAYS: u32 = 1 << 22;
-/// Most near segments `--near` takes (as the render host's).
-const MAX_NEAR: u32 = 1 << 20;
 /// Largest accepted image side.
 const MAX_SIDE: u32 = 4096;
 /// Largest accepted thread count.
@@ -418,7 +416,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             "--hair-opacity" => a.hair_opacity = Some(args::number(flag, v, 0.0, 1.0)?),
             "--subdivision" => a.subdivision = args::whole(flag, v, 1, igloo::MAX_SUBDIVISION)?,
             "--cone-split" => a.cone_split = args::number_or_off(flag, v, 0.0, 1.0)?,
-            "--near" => a.near = args::whole(flag, v, 1, MAX_NEAR)?,
+            "--near" => a.near = args::whole(flag, v, 1, common::MAX_NEAR_SEGMENTS)?,
             "--fine-cones" => a.fine_cones = args::on_off(flag, v)?,
             "--out" => a.out = PathBuf::from(v),
             "--cache" => a.cache = (!args::is_off(v)).then(|| PathBuf::from(v)),

@@ -23,3 +23,5 @@ pub const BUILTIN_HAIR_RADIUS: f32 = 1.8;
 pub const DENSITY_BEYOND: f32 = igloo::PRESET_DENSITY_BEYOND * BUILTIN_HAIR_RADIUS;
 /// Most segments projected one by one per shading point (`--near`): the presets'.
 pub const NEAR_SEGMENTS: u32 = igloo::PRESET_NEAR_SEGMENTS;
+/// Largest accepted `--near`, in every host.
+pub const MAX_NEAR_SEGMENTS: u32 = 1 << 20;

@@ -269,8 +269,6 @@ const MAX_SIDE: u32 = 16_384;
 const MAX_SPP: u32 = 4_096;
 /// Largest accepted Monte Carlo ray count per shading point.
 const MAX_RAYS: u32 = 1 << 20;
-/// Largest accepted `--near`.
-const MAX_NEAR: u32 = 1 << 20;
 /// Largest accepted thread count.
 const MAX_THREADS: usize = 4_096;
 /// Most strands composited along one primary ray before it looks only for what is behind.
@@ -438,7 +436,7 @@ fn parse_args(arguments: impl IntoIterator<Item = String>) -> Result<Command<Box
             }
             "--faces" => a.faces = args::whole(flag, v, 1, igloo::MAX_FACES)?,
             "--density" => a.density = args::positive_or_off(flag, v)?,
-            "--near" => a.near = args::whole_or_off(flag, v, 1, MAX_NEAR)?,
+            "--near" => a.near = args::whole_or_off(flag, v, 1, common::MAX_NEAR_SEGMENTS)?,
             "--far-field" => a.far_field = args::positive_or_off(flag, v)?,
             "--subdivision" => a.subdivision = args::whole(flag, v, 1, igloo::MAX_SUBDIVISION)?,
             "--fine-cones" => a.fine_cones = args::on_off(flag, v)?,

@@ -189,9 +189,7 @@ impl Query<'_> {
             let Ok(sub) = layout.subdivision(2) else {
                 // The layouts' limit of faces: the cones left keep their own transmittance.
                 for c in pending.iter() {
-                    let s = &mut through[c.face as usize];
-                    s[0] += c.weight * c.through;
-                    s[1] += c.weight;
+                    c.settle(&mut through, c.through);
                 }
                 break;
             };
@@ -234,9 +232,7 @@ impl Query<'_> {
                     if again {
                         next.push(Cone { through: t, ..p });
                     } else {
-                        let s = &mut through[p.face as usize];
-                        s[0] += p.weight * t;
-                        s[1] += p.weight;
+                        p.settle(&mut through, t);
                     }
                 }
             }
@@ -336,6 +332,16 @@ pub(super) struct Cone {
     weight: f32,
     /// Its transmittance, once traced.
     through: f32,
+}
+
+impl Cone {
+    /// A piece done, of transmittance `t`: it adds its share to its face's sums in `through`
+    /// (transmittance, weight).
+    fn settle(&self, through: &mut [[f32; 2]], t: f32) {
+        let s = &mut through[self.face as usize];
+        s[0] += self.weight * t;
+        s[1] += self.weight;
+    }
 }
 
 /// Cones waiting to be traced together.

@@ -210,3 +210,83 @@ fn background_of_a_real_map_is_its_file() {
         }
     }
 }
+
+/// The irradiance the faces give an open surface of normal `n`, `Σ L_f ∫_f cos`, averaged over
+/// `points` frames (each point's hashed azimuth), and the map's own `∫ L cos` over its texels
+/// in double precision.
+fn face_irradiance(
+    texels: &[[f32; 3]],
+    (w, h): (usize, usize),
+    faces: u32,
+    n: Vec3,
+    points: usize,
+) -> (f64, f64) {
+    use igloo::scene::face_directions_into;
+    use igloo::{Layout, LayoutParams, Options, ShadingPoint};
+    let mut exact = 0.0f64;
+    for y in 0..h {
+        let theta = PI * (y as f64 + 0.5) / h as f64;
+        let omega = 2.0 * PI / w as f64 * PI / h as f64 * theta.sin();
+        for x in 0..w {
+            let d = direction((x as f64 + 0.5) / w as f64, (y as f64 + 0.5) / h as f64);
+            let cos = f64::from(d.dot(n));
+            if cos > 0.0 {
+                let c = texels[y * w + x];
+                exact += f64::from(c[0] + c[1] + c[2]) / 3.0 * cos * omega;
+            }
+        }
+    }
+    let map = EnvironmentMap::new(w, h, &to_vec3(texels), Mat3::IDENTITY, faces as usize).unwrap();
+    let lighting = Lighting {
+        environment: Environment::Map(Box::new(map)),
+        ..Default::default()
+    };
+    let layout = Layout::new(LayoutParams::new(faces)).unwrap();
+    let opts = Options::default();
+    let (mut incident, mut world) = (vec![Vec3::ZERO; faces as usize], Vec::new());
+    let mut sum = 0.0f64;
+    for i in 0..points {
+        let p = Vec3::new(0.37 * i as f32, 0.0, 0.11 * (i % 17) as f32);
+        let point = ShadingPoint::surface(p, n);
+        lighting
+            .incident(&layout, point, &opts, &mut incident)
+            .unwrap();
+        face_directions_into(&layout, point, &opts, &mut world);
+        let e: Vec3 = world
+            .iter()
+            .zip(&incident)
+            .map(|(f, l)| *l * f.vector_integral.dot(n))
+            .sum();
+        sum += f64::from(e.element_sum()) / 3.0;
+    }
+    (sum / points as f64, exact)
+}
+
+/// Real maps light an open surface as their texels do, at every face count, the sun's in
+/// them included: the sunrise map's sun lies a few degrees above the horizon, where a delta
+/// moved to a coarser texel's centre, or spread as its face's mean cosine, was off by a
+/// quarter of the ground's light.
+#[cfg(all(feature = "exr", feature = "hdr"))]
+#[test]
+fn real_maps_light_an_open_surface_as_their_texels_do() {
+    use igloo::io::{image, LoadLimits};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/hdri");
+    for name in [
+        "blender_sunrise_1k_zip_half.exr",
+        "blender_studio_1k_zip_half.exr",
+        "blender_forest_1k_zip_half.exr",
+        "StinsonBeach.hdr",
+    ] {
+        let img = image::load(&dir.join(name), &LoadLimits::default()).unwrap();
+        let size = (img.width as usize, img.height as usize);
+        for n in [Vec3::Y, Vec3::new(0.6, 0.3, -0.74).normalize()] {
+            for (faces, tol) in [(64, 0.03), (256, 0.012), (1024, 0.006)] {
+                let (got, want) = face_irradiance(&img.pixels, size, faces, n, 64);
+                assert!(
+                    (got / want - 1.0).abs() < tol,
+                    "{name}, normal {n}, {faces} faces: {got} against {want}"
+                );
+            }
+        }
+    }
+}

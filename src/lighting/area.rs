@@ -292,7 +292,9 @@ mod tests {
             }],
             ..Default::default()
         };
-        let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
+        // Along a strand the face holds its power (at a surface, the power its cosine weighs:
+        // `lighting::tests::distant_light_lights_a_surface_by_its_own_cosine`).
+        let p = ShadingPoint::strand(Vec3::ZERO, Vec3::Y, None);
         assert!((total_power(&layout, p, &sun).x - 5.0).abs() < 1e-4);
         let below = ShadingPoint::surface(Vec3::ZERO, Vec3::NEG_Y);
         assert_eq!(total_power(&layout, below, &sun), Vec3::ZERO);

@@ -16,7 +16,7 @@
 //! resolution, filtered bilinearly (wrapping in longitude, clamped at the poles). The map keeps
 //! that one full-resolution copy besides its working-resolution smooth part.
 
-use super::face_of_world;
+use super::add_delta;
 use crate::igloo::Layout;
 use crate::projection::Frame;
 use crate::visibility::PointKind;
@@ -88,7 +88,7 @@ impl EnvironmentMap {
                 Vec3::ZERO
             }
         };
-        let full = LatLong {
+        let mut full = LatLong {
             width,
             height,
             texels: texels.iter().map(|&c| clean(c)).collect(),
@@ -96,36 +96,34 @@ impl EnvironmentMap {
         // Cone of one face's solid angle: 2π (1 - cos α) = 2π / F.
         let cos_alpha = 1.0 - 1.0 / faces_per_hemisphere as f32;
         let alpha = cos_alpha.acos();
-        // Working resolution: no finer than the cone needs (and no finer than given).
-        let want_width = ((TAU / alpha) * TEXELS_PER_CONE_RADIUS) as usize;
-        let want_width = want_width.max(16);
-        let mut base = if full.width > 2 * want_width {
-            full.resampled(want_width, (want_width / 2).max(1))
-        } else {
-            full.clone()
-        };
-        let power = base.power();
+        let power = full.power();
         let mean_lum = luminance(power) / (4.0 * PI);
-        // Hot texels become deltas, merged per coarse cell of about 0.6 of the cone's radius.
-        // Only the brightest MAX_HOT cells are split off; the others stay in the smooth part.
+        // Hot texels become deltas, found at the map's full resolution and merged per coarse
+        // cell of about 0.6 of the cone's radius; only the brightest MAX_HOT cells are split
+        // off, the others stay in the smooth part. A delta's direction is the luminance-weighted
+        // mean of its texels' own: found on a coarser map, it moved by up to half a coarse
+        // texel, which for a sun low over the ground is a large change in its cosine.
         let mut hot = Vec::new();
+        // The hot texels split off, with their values, to give back to `full` once the smooth
+        // part is made without them.
+        let mut split = Vec::new();
         if mean_lum > 0.0 {
-            let cell = (alpha * 0.6).max(TAU / base.width as f32);
+            let cell = (alpha * 0.6).max(TAU / full.width as f32);
             let cells_x = ((TAU / cell) as usize).max(1);
             let cells_y = ((PI / cell) as usize).max(1);
             let mut cells: std::collections::BTreeMap<usize, (Vec3, Vec3)> = Default::default();
             let mut hot_texels = Vec::new();
-            for y in 0..base.height {
-                let omega = base.row_solid_angle(y);
-                for x in 0..base.width {
-                    let c = base.texels[y * base.width + x];
+            for y in 0..full.height {
+                let omega = full.row_solid_angle(y);
+                for x in 0..full.width {
+                    let c = full.texels[y * full.width + x];
                     if luminance(c) > HOT_FACTOR * mean_lum {
                         let p = c * omega;
-                        let key = (y * cells_y / base.height) * cells_x + x * cells_x / base.width;
+                        let key = (y * cells_y / full.height) * cells_x + x * cells_x / full.width;
                         let e = cells.entry(key).or_insert((Vec3::ZERO, Vec3::ZERO));
-                        e.0 += base.direction(x, y) * luminance(p);
+                        e.0 += full.direction(x, y) * luminance(p);
                         e.1 += p;
-                        hot_texels.push((key, y * base.width + x));
+                        hot_texels.push((key, y * full.width + x));
                     }
                 }
             }
@@ -139,13 +137,25 @@ impl EnvironmentMap {
             let kept: std::collections::BTreeSet<usize> = ranked.iter().map(|r| r.0).collect();
             for (key, i) in hot_texels {
                 if kept.contains(&key) {
-                    base.texels[i] = Vec3::ZERO;
+                    split.push((i, std::mem::take(&mut full.texels[i])));
                 }
             }
             hot = ranked
                 .into_iter()
                 .map(|(_, (d, p))| (d.try_normalize().unwrap_or(Vec3::Y), p))
                 .collect();
+        }
+        // The smooth part at a working resolution no finer than the cone needs (and no finer
+        // than given).
+        let want_width = ((TAU / alpha) * TEXELS_PER_CONE_RADIUS) as usize;
+        let want_width = want_width.max(16);
+        let base = if full.width > 2 * want_width {
+            full.resampled(want_width, (want_width / 2).max(1))
+        } else {
+            full.clone()
+        };
+        for (i, c) in split {
+            full.texels[i] = c;
         }
         Ok(EnvironmentMap {
             smooth: base.cone_filtered(cos_alpha),
@@ -186,9 +196,7 @@ impl EnvironmentMap {
             PointKind::Surface
         };
         for &(dir, power) in &self.hot {
-            if let Some(i) = face_of_world(layout, frame, kind, self.to_world * dir) {
-                out[i] += power / faces[i % f].solid_angle;
-            }
+            add_delta(layout, frame, kind, self.to_world * dir, power, out);
         }
     }
 

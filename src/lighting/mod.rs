@@ -211,9 +211,14 @@ impl Lighting {
             }
         }
         for light in &self.distant {
-            if let Some(i) = face_of_world(layout, &frame, point.kind, light.direction) {
-                out[i] += light.irradiance / faces[i % f].solid_angle;
-            }
+            add_delta(
+                layout,
+                &frame,
+                point.kind,
+                light.direction,
+                light.irradiance,
+                out,
+            );
         }
         Ok(())
     }
@@ -271,17 +276,43 @@ impl Lighting {
     }
 }
 
-/// The face (index into the visibility values) that holds world direction `d`, or `None` below
-/// a surface point's horizon.
-fn face_of_world(layout: &Layout, frame: &Frame, kind: PointKind, d: Vec3) -> Option<usize> {
+/// Adds a delta of `power` (`∫ L dω`, a distant light's irradiance or a map's hot texels)
+/// arriving from world direction `d` to the face that holds it, as that face's mean radiance;
+/// nothing below a surface point's horizon.
+///
+/// At a surface point the mean is weighted by the cosine to the normal (the frame's axis):
+/// `power cos θ_d / ∫ cos θ dω` over the face, so that a Lambertian surface receives the delta's
+/// own `power cos θ_d`. The plain mean `power / Ω` (right for light spread evenly over the face)
+/// would give it the face's mean cosine instead, wherever in the face the delta lies: a sun low
+/// over the ground, in a ring between 5° and 10° of elevation, lit it by up to twice as much or
+/// half. Along a strand the plain mean is kept: a fiber's response is not a cosine about its
+/// axis.
+fn add_delta(
+    layout: &Layout,
+    frame: &Frame,
+    kind: PointKind,
+    d: Vec3,
+    power: Vec3,
+    out: &mut [Vec3],
+) {
     let local = frame.to_local(d);
-    if local.z >= 0.0 {
-        Some(layout.face_of_direction(local))
+    let faces = layout.faces();
+    let f = faces.len();
+    let i = if local.z >= 0.0 {
+        layout.face_of_direction(local)
     } else if matches!(kind, PointKind::Strand { .. }) {
-        Some(layout.face_count() + layout.face_of_direction(flip(local)))
+        f + layout.face_of_direction(flip(local))
     } else {
-        None
-    }
+        return;
+    };
+    let face = &faces[i % f];
+    let weight = match kind {
+        PointKind::Surface if face.vector_integral.z > 0.0 => {
+            local.z / d.length() / face.vector_integral.z
+        }
+        _ => 1.0 / face.solid_angle,
+    };
+    out[i] += power * weight;
 }
 
 /// The total power `Σ_f L_f Ω_f` that `lighting` puts in the faces at `point`.
@@ -325,6 +356,38 @@ mod tests {
         let up = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
         let got = total_power(&layout, up, &sky);
         assert!((got.x - 5.0 * PI).abs() < 2e-3, "{got}");
+    }
+
+    /// A distant light lights a surface by its own cosine, wherever it falls in its face and
+    /// however low it stands (a face's mean cosine, near the horizon, is not the light's).
+    #[test]
+    fn distant_light_lights_a_surface_by_its_own_cosine() {
+        let layout = Layout::new(LayoutParams::new(256)).unwrap();
+        let opts = Options::default();
+        let mut out = vec![Vec3::ZERO; 256];
+        let mut faces = Vec::new();
+        for degrees in [1.0f32, 4.0, 9.0, 30.0, 75.0] {
+            let e = degrees.to_radians();
+            let light = DistantLight {
+                direction: Vec3::new(e.cos() * 0.6, e.sin(), e.cos() * 0.8),
+                irradiance: Vec3::new(2.0, 1.0, 0.5),
+            };
+            let want = light.irradiance * e.sin();
+            let lighting = Lighting {
+                distant: vec![light],
+                ..Default::default()
+            };
+            for i in 0..50 {
+                let point = ShadingPoint::surface(Vec3::new(i as f32 * 0.3, 0.0, 0.0), Vec3::Y);
+                lighting.incident(&layout, point, &opts, &mut out).unwrap();
+                crate::scene::face_directions_into(&layout, point, &opts, &mut faces);
+                let got: Vec3 = (faces.iter().zip(&out))
+                    .map(|(f, l)| *l * f.vector_integral.y)
+                    .sum();
+                let err = ((got - want) / want).abs().max_element();
+                assert!(err < 1e-3, "{degrees}° at point {i}: {got} vs {want}");
+            }
+        }
     }
 
     /// Integrating `radiance` over the sphere by brute force gives each light's power as

@@ -369,6 +369,16 @@ typedef struct IglooCacheOptions {
    * falls off within a few strands' widths and a neighbour's record is not the sample's.
    */
   float strand_contrast;
+  /**
+   * Surface records are computed on an igloo of this many times the layout's faces (1 to
+   * 16, the product at most 65,536; default 4). A query per sample's discretization changes
+   * from one sample to the next and averages out over a pixel's samples; a record's is
+   * shared by every sample that reads it, so a finer igloo there takes the ground's error
+   * down to a query per sample's, or below, for little time (a surface record is cheap and
+   * serves many samples). 1: the layout's own faces. Absent from a struct of the older
+   * size (32 bytes, before this field): the default.
+   */
+  uint32_t surface_face_factor;
 } IglooCacheOptions;
 
 /**
@@ -740,8 +750,8 @@ void igloo_cache_options_default(struct IglooCacheOptions *out);
  * `out_cache`; `IGLOO_ERROR_INVALID_ARGUMENT` for bad options (`IGLOO_STRAND_POINT` set:
  * the cache knows which samples are strands), a `cache_options->size` this library does not
  * know, `azimuth_bins` 0, `refine` above 8, a negative or NaN `contrast` or
- * `strand_contrast`, or a
- * `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
+ * `strand_contrast`, a `surface_face_factor` of 0, above 16 or whose product with the
+ * layout's faces is above 65,536, or a `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
  * Thread-safe.
  *
  * # Safety

@@ -219,13 +219,30 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
         }
         assert_eq!(checked, 36);
     }
-    let all = CacheOptions {
-        azimuth_bins: 1 << 16,
-        ..Default::default()
-    };
-    // A triangle's first corner is its lattice's first record.
+    // A triangle's first corner is its lattice's first record: on the layout's own faces, the
+    // per-sample answer there; on four times as many, the per-sample answer on those.
     let s = setup();
-    let cache = cache(&s, all);
+    for factor in [1, 4] {
+        let config = CacheOptions {
+            surface_face_factor: factor,
+            ..Default::default()
+        };
+        let faces = s.layout.face_count() as u32 * factor;
+        let fine = Setup {
+            scene: s.scene.clone(),
+            strands: Vec::new(),
+            triangles: s.triangles.clone(),
+            layout: Layout::new(LayoutParams::new(faces)).unwrap(),
+            lighting: s.lighting.clone(),
+        };
+        surface_corners_are_the_per_sample_answers(&cache(&s, config), &fine);
+    }
+}
+
+/// At every 53rd triangle's first corner `cache` answers as a query per sample on `s`.
+fn surface_corners_are_the_per_sample_answers(cache: &Cache, s: &Setup) {
+    let wo = Vec3::new(0.3, 0.2, 1.0).normalize();
+    let mut scratch = CacheScratch::default();
     let albedo = Vec3::new(0.8, 0.7, 0.6);
     for (i, t) in s.triangles.iter().enumerate().step_by(53) {
         let [a, b, c] = t.v;
@@ -239,7 +256,7 @@ fn a_sample_on_a_record_shades_as_the_per_sample_query() {
         };
         let e = cache.irradiance(&sample, &mut scratch).unwrap();
         let point = ShadingPoint::surface(a + n * (1e-4 * (1.0 + a.length())), n);
-        let want = per_sample(&s, point, &Material::Lambert { albedo }, wo);
+        let want = per_sample(s, point, &Material::Lambert { albedo }, wo);
         let got = albedo * e / std::f32::consts::PI;
         assert!(close(got, want, 1e-4), "triangle {i}: {got} vs {want}");
     }
@@ -699,18 +716,19 @@ fn bad_samples_are_errors() {
     ] {
         assert!(cache.irradiance(&bad, &mut sc).is_err(), "{bad:?}");
     }
-    let zero = CacheOptions {
-        azimuth_bins: 0,
-        ..Default::default()
-    };
-    assert!(Cache::new(
-        s.scene.clone(),
-        s.layout.clone(),
-        s.lighting.clone(),
-        opts(),
-        zero
-    )
-    .is_err());
+    // No bins; a surface igloo of no faces, of more than 16 times the layout's, or of more
+    // than the most faces a layout may have (65,536; here 16 x 8,192).
+    let bad = [(0, 1, 64), (8, 0, 64), (8, 17, 64), (8, 16, 8192)];
+    for (azimuth_bins, surface_face_factor, faces) in bad {
+        let config = CacheOptions {
+            azimuth_bins,
+            surface_face_factor,
+            ..Default::default()
+        };
+        let layout = Layout::new(LayoutParams::new(faces)).unwrap();
+        let made = Cache::new(s.scene.clone(), layout, s.lighting.clone(), opts(), config);
+        assert!(made.is_err(), "{config:?}");
+    }
 }
 
 #[test]
@@ -752,6 +770,7 @@ fn surface_samples_refine_where_the_records_differ() {
         let config = CacheOptions {
             refine,
             contrast: 0.02,
+            surface_face_factor: 1,
             ..Default::default()
         };
         let cache = Cache::new(

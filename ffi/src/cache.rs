@@ -51,6 +51,14 @@ pub struct IglooCacheOptions {
     /// fur and sparse hair a few pixels a strand), but at the surface of dense hair the light
     /// falls off within a few strands' widths and a neighbour's record is not the sample's.
     pub strand_contrast: f32,
+    /// Surface records are computed on an igloo of this many times the layout's faces (1 to
+    /// 16, the product at most 65,536; default 4). A query per sample's discretization changes
+    /// from one sample to the next and averages out over a pixel's samples; a record's is
+    /// shared by every sample that reads it, so a finer igloo there takes the ground's error
+    /// down to a query per sample's, or below, for little time (a surface record is cheap and
+    /// serves many samples). 1: the layout's own faces. Absent from a struct of the older
+    /// size (32 bytes, before this field): the default.
+    pub surface_face_factor: u32,
 }
 
 /// What a cache holds and how often it was asked (`igloo_cache_stats`).
@@ -93,7 +101,10 @@ pub struct IglooCache {
 }
 
 /// The `size` values this library accepts, oldest first. A new field appends a new entry.
-const KNOWN_SIZES: [usize; 1] = [size_of::<IglooCacheOptions>()];
+const KNOWN_SIZES: [usize; 2] = [
+    std::mem::offset_of!(IglooCacheOptions, surface_face_factor),
+    size_of::<IglooCacheOptions>(),
+];
 
 impl Default for IglooCacheOptions {
     fn default() -> Self {
@@ -105,6 +116,7 @@ impl Default for IglooCacheOptions {
             max_bytes: d.max_bytes as u64,
             contrast: d.contrast,
             strand_contrast: d.strand_contrast,
+            surface_face_factor: d.surface_face_factor,
         }
     }
 }
@@ -137,8 +149,8 @@ pub unsafe extern "C" fn igloo_cache_options_default(out: *mut IglooCacheOptions
 /// `out_cache`; `IGLOO_ERROR_INVALID_ARGUMENT` for bad options (`IGLOO_STRAND_POINT` set:
 /// the cache knows which samples are strands), a `cache_options->size` this library does not
 /// know, `azimuth_bins` 0, `refine` above 8, a negative or NaN `contrast` or
-/// `strand_contrast`, or a
-/// `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
+/// `strand_contrast`, a `surface_face_factor` of 0, above 16 or whose product with the
+/// layout's faces is above 65,536, or a `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
 /// Thread-safe.
 ///
 /// # Safety
@@ -181,6 +193,7 @@ pub unsafe extern "C" fn igloo_cache_new(
                 contrast: c.contrast,
                 refine: c.refine,
                 strand_contrast: c.strand_contrast,
+                surface_face_factor: c.surface_face_factor,
                 ..CacheOptions::default()
             }
         };

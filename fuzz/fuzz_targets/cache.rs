@@ -286,6 +286,7 @@ fuzz_target!(|data: &[u8]| {
         max_bytes: 0,
         contrast: 0.0,
         strand_contrast: 0.0,
+        surface_face_factor: 0,
     };
     // SAFETY: `config` is writable.
     unsafe { igloo_cache_options_default(&mut config) };
@@ -314,6 +315,12 @@ fuzz_target!(|data: &[u8]| {
         0 => f32::INFINITY,
         1 => 0.0,
         _ => config.contrast,
+    };
+    // From what is decoded already: 0 (refused), 1 to 4, or 17 (refused).
+    config.surface_face_factor = match config.azimuth_bins % 8 {
+        0 => 0,
+        7 => 17,
+        b => 1 + b % 4,
     };
     // One input in 16 declares a size this library does not know (3, 19, 35 or 51), again
     // from what is decoded already.

@@ -31,6 +31,9 @@
 //!   [`CacheOptions::contrast`], those of a finer lattice. A record keeps the vector irradiance
 //!   `Σ V L ∫ω dω` per colour channel, which gives a Lambert surface's irradiance for any
 //!   shading normal near the record's (`E(n) = n · E⃗`): an interpolated normal shades smooth.
+//!   Its igloo has [`CacheOptions::surface_face_factor`] times the layout's faces: a record's
+//!   discretization is shared by every sample that reads it, where a query per sample's
+//!   averages out over a pixel's samples.
 //!
 //! A record depends only on its key (the spacing's power-of-two level, the lattice vertex, or
 //! the strand and the step along it, or a surface's triangle, side and lattice index) and on
@@ -47,7 +50,7 @@
 //! computed for the sample that needs them and not kept (slower, and the same image).
 
 use crate::hash;
-use crate::igloo::Layout;
+use crate::igloo::{Layout, LayoutParams, MAX_FACES};
 use crate::lighting::Lighting;
 use crate::primitives::{PointKind, Segment, ShadingPoint};
 use crate::projection::Frame;
@@ -87,6 +90,20 @@ pub struct CacheOptions {
     pub contrast: f32,
     /// See `contrast`; 0 never refines.
     pub refine: u32,
+    /// Surface records are computed on an igloo of this many times the layout's faces (1 to
+    /// [`MAX_SURFACE_FACE_FACTOR`]; the product at most [`crate::igloo::MAX_FACES`]). A
+    /// per-sample query's discretization differs from one sample to the next (each point's
+    /// frame is turned by a hash), so over a pixel's samples it averages out; a record's is
+    /// shared by every sample that reads it, and stays. A surface record is cheap (24 bytes
+    /// whatever its faces, and a ground point's query a fraction of a strand point's) and
+    /// serves many samples, so it can afford a finer igloo. At 120x90 and 16 spp against
+    /// converged Embree images, the built-in ball (a query per sample, at the layout's faces,
+    /// in brackets): under AO 1 gave 0.00109 (0.00085), 2 0.00098, 4 (the default) 0.00088,
+    /// 8 0.00085; under the area light 1 gave 0.00252 (0.0024), 4 0.00184, 8 0.00174; the
+    /// curly ball under the area light 0.00253 and 0.00216 at 4 (0.0022); for 5% to 30% more
+    /// time at 4. Strand records gained less from a finer igloo (F = 512 took the hair's part
+    /// of the error from 0.00140 to 0.00137, in 1.5 times their time).
+    pub surface_face_factor: u32,
     /// Where the 8 lattice records around a strand sample differ by more than this fraction
     /// of the brightest, the sample reads records along its own strand instead: 0 (the
     /// default) reads along the strand always and never the lattice, `f32::INFINITY` reads
@@ -148,6 +165,7 @@ impl Default for CacheOptions {
             max_bytes: 1 << 30,
             contrast: 0.2,
             refine: 2,
+            surface_face_factor: 4,
             strand_contrast: 0.0,
             strand_blend: f32::INFINITY,
             strand_refine: f32::INFINITY,
@@ -240,6 +258,8 @@ pub struct CacheScratch {
 const LEVELS: std::ops::RangeInclusive<i32> = -40..=40;
 /// The most halvings of the spacing [`CacheOptions::refine`] may ask for.
 pub const MAX_REFINE: u32 = 8;
+/// The largest [`CacheOptions::surface_face_factor`].
+pub const MAX_SURFACE_FACE_FACTOR: u32 = 16;
 /// At most this many records along one triangle edge.
 const MAX_STEPS: u32 = 1 << 16;
 
@@ -305,6 +325,8 @@ impl StrandIndex {
 pub struct Cache {
     scene: Arc<Scene>,
     layout: Layout,
+    /// The layout of surface records: [`CacheOptions::surface_face_factor`] times the faces.
+    surface_layout: Layout,
     lighting: Lighting,
     opts: Options,
     config: CacheOptions,
@@ -358,6 +380,22 @@ impl Cache {
             )));
         }
         lighting.validate()?;
+        let factor = config.surface_face_factor;
+        let faces = (layout.face_count() as u32).saturating_mul(factor);
+        if !(1..=MAX_SURFACE_FACE_FACTOR).contains(&factor) || faces > MAX_FACES {
+            return Err(Error::invalid(format!(
+                "cache: surface_face_factor must be 1 to {MAX_SURFACE_FACE_FACTOR}, and its \
+                 product with the layout's {} faces at most {MAX_FACES}, got {factor}",
+                layout.face_count()
+            )));
+        }
+        let surface_layout = match factor {
+            1 => layout.clone(),
+            _ => Layout::new(LayoutParams {
+                construction: layout.construction(),
+                ..LayoutParams::new(faces)
+            })?,
+        };
         let (bins, face_bin) = bins(&layout, config.azimuth_bins);
         let mut pairs = Vec::new();
         for b in &bins {
@@ -370,6 +408,7 @@ impl Cache {
             strands: StrandIndex::new(&scene),
             scene,
             layout,
+            surface_layout,
             lighting,
             opts,
             config,
@@ -820,12 +859,12 @@ impl Cache {
         Ok(start)
     }
 
-    /// Visibility times incident light at `point`, reduced to a record's bytes, appended to
-    /// `out`: for a surface the vector irradiance per colour channel (9 values over their
-    /// largest magnitude, the scale, as `i16` of [`I16`], after the scale as `f32`); for a strand
-    /// (see [`STRAND_HEADER`]) its scale, its total and whether it is grey, then per bin the
-    /// mean `V · L` over the scale (RGB, or one value where every bin is grey: white light),
-    /// and with [`CacheOptions::keep_visibility`] per pair of bins the mean `V`, then the
+    /// Visibility times incident light at `point` (a surface's on the surface layout), reduced
+    /// to a record's bytes, appended to `out`: for a surface the vector irradiance per colour
+    /// channel (9 values over their largest magnitude, the scale, as `i16` of [`I16`], after
+    /// the scale as `f32`); for a strand (see [`STRAND_HEADER`]) its scale, its total and
+    /// whether it is grey, then per bin the mean `V · L` over the scale (RGB, or one value
+    /// where every bin is grey: white light), and with [`CacheOptions::keep_visibility`] per pair of bins the mean `V`, then the
     /// ratio `(mean √V)² / mean V` (in `[0, 1]`: 1 where the pair's faces are all one
     /// value), hemisphere 0's then 1's. The codes are [`store`]'s.
     fn compute(
@@ -834,19 +873,18 @@ impl Cache {
         s: &mut CacheScratch,
         out: &mut Vec<u8>,
     ) -> Result<(), Error> {
-        let n = self.layout.face_count() * point.hemispheres();
+        let layout = match point.hemispheres() {
+            1 => &self.surface_layout,
+            _ => &self.layout,
+        };
+        let n = layout.face_count() * point.hemispheres();
         s.visibility.resize(n, 0.0);
         s.incident.resize(n, Vec3::ZERO);
-        self.scene.visibility(
-            &self.layout,
-            point,
-            &self.opts,
-            &mut s.ws,
-            &mut s.visibility,
-        )?;
+        self.scene
+            .visibility(layout, point, &self.opts, &mut s.ws, &mut s.visibility)?;
         self.lighting
-            .incident(&self.layout, point, &self.opts, &mut s.incident)?;
-        face_directions_into(&self.layout, point, &self.opts, &mut s.faces);
+            .incident(layout, point, &self.opts, &mut s.incident)?;
+        face_directions_into(layout, point, &self.opts, &mut s.faces);
         if point.hemispheres() == 1 {
             if self.config.hair_forward != Vec3::ZERO {
                 let forward = self.config.hair_forward;

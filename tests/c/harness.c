@@ -2317,7 +2317,8 @@ static void test_cache(void) {
     memset(&co, 0xCD, sizeof co);
     igloo_cache_options_default(&co);
     CHECK(co.size == sizeof co && co.azimuth_bins == 8 && co.max_bytes == (uint64_t)1 << 30 &&
-          co.refine == 2 && co.contrast == 0.2f && co.strand_contrast == 0.0f);
+          co.refine == 2 && co.contrast == 0.2f && co.strand_contrast == 0.0f &&
+          co.surface_face_factor == 4);
     igloo_cache_options_default(NULL);
     igloo_cache_free(NULL);
 
@@ -2340,6 +2341,28 @@ static void test_cache(void) {
             EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c),
                    IGLOO_ERROR_INVALID_ARGUMENT);
         }
+        igloo_cache_options_default(&co);
+        /* The older header's struct, which ends before surface_face_factor: its default. */
+        co.size = (uint32_t)offsetof(IglooCacheOptions, surface_face_factor);
+        co.surface_face_factor = 0;
+        EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &one), IGLOO_OK);
+        igloo_cache_free(one);
+        one = NULL;
+        igloo_cache_options_default(&co);
+    }
+    {
+        /* No surface faces, more than 16 times the layout's, more than a layout may have. */
+        const uint32_t factors[] = {0, 17};
+        IglooLayout *big = NULL;
+        for (i = 0; i < 2; i++) {
+            co.surface_face_factor = factors[i];
+            EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &c),
+                   IGLOO_ERROR_INVALID_ARGUMENT);
+        }
+        EXPECT(igloo_layout_new(8192, 0, &big), IGLOO_OK);
+        co.surface_face_factor = 16;
+        EXPECT(igloo_cache_new(tuft_scene, big, l, NULL, &co, &c), IGLOO_ERROR_INVALID_ARGUMENT);
+        igloo_layout_free(big);
         igloo_cache_options_default(&co);
     }
     co.azimuth_bins = 0;
@@ -2447,22 +2470,35 @@ static void test_cache(void) {
         }
         igloo_scene_free(grid);
     }
-    c = new_cache(tuft_scene, l, 1u << 16, (uint64_t)1 << 30);
-    {
+    /* A surface record is the per-sample query at its point, on an igloo of surface_face_factor
+     * times the layout's faces. */
+    for (i = 1; i <= 4; i *= 4) {
         IglooVisibilityOptions surface;
         IglooVec3 p = ground_tri[0];
+        IglooLayout *fine = NULL;
+        IglooCache *sc = NULL;
+        float fine_vis[4 * F];
+        igloo_cache_options_default(&co);
+        co.surface_face_factor = (uint32_t)i;
+        EXPECT(igloo_cache_new(tuft_scene, layout64, l, NULL, &co, &sc), IGLOO_OK);
+        EXPECT(igloo_layout_new(F * (uint32_t)i, 0, &fine), IGLOO_OK);
         igloo_visibility_options_default(&surface);
         p.z += 1e-4f * (1.0f + sqrtf(dot3(p, p)));
-        EXPECT(igloo_scene_visibility(tuft_scene, layout64, p, up, IGLOO_NO_STRAND, &surface, vis,
-                                      NULL, F),
+        EXPECT(igloo_scene_visibility(tuft_scene, fine, p, up, IGLOO_NO_STRAND, &surface,
+                                      fine_vis, NULL, F * (size_t)i),
                IGLOO_OK);
-        EXPECT(igloo_shade(layout64, l, p, up, &surface, vis, F, &lam, view, &w), IGLOO_OK);
-        EXPECT(igloo_cache_irradiance(c, 3, ground_tri, ground_tri[0], up, 0.05f, &v), IGLOO_OK);
+        EXPECT(igloo_shade(fine, l, p, up, &surface, fine_vis, F * (size_t)i, &lam, view, &w),
+               IGLOO_OK);
+        EXPECT(igloo_cache_irradiance(sc, 3, ground_tri, ground_tri[0], up, 0.05f, &v), IGLOO_OK);
         /* Lambert of the default albedo: a E / pi. */
         w = vec3(w.x * 3.14159265f / lam.color.x, w.y * 3.14159265f / lam.color.y,
                  w.z * 3.14159265f / lam.color.z);
         CHECK(close_rel(v, w, 1e-4f));
+        igloo_layout_free(fine);
+        igloo_cache_free(sc);
     }
+    c = new_cache(tuft_scene, l, 1u << 16, (uint64_t)1 << 30);
+    EXPECT(igloo_cache_irradiance(c, 3, ground_tri, ground_tri[0], up, 0.05f, &v), IGLOO_OK);
 
     /* Bad samples: an error, and the output untouched. */
     v = vec3(SENTINEL, SENTINEL, SENTINEL);

@@ -867,6 +867,25 @@ impl EdgeCoverage {
     }
 }
 
+/// `∫ cos θ dω` over a tangent-plane polygon (its corners' directions `(x, y, 1)` joined by
+/// great arcs), by Lambert's formula: half the sum over the edges of the arc's angle times the
+/// `z` of its plane's unit normal. What a Lambertian surface facing `+z` receives from a
+/// polygon of unit radiance.
+pub(crate) fn projected_solid_angle(poly: &Polygon) -> f64 {
+    let corners = poly.corners();
+    let dir = |c: Vec2| glam::DVec3::new(c.x as f64, c.y as f64, 1.0).normalize();
+    let mut sum = 0.0;
+    for (i, &c) in corners.iter().enumerate() {
+        let (a, b) = (dir(c), dir(corners[(i + 1) % corners.len()]));
+        let normal = a.cross(b);
+        let length = normal.length();
+        if length > 0.0 {
+            sum += a.dot(b).clamp(-1.0, 1.0).acos() * normal.z / length;
+        }
+    }
+    (0.5 * sum).abs()
+}
+
 /// Clip a local triangle to just above the horizon, as a tangent-plane polygon.
 pub(crate) fn clip_polygon_above(tri: [glam::Vec3; 3]) -> Option<Polygon> {
     let c = clip_above_triangle(tri);
@@ -878,6 +897,58 @@ mod tests {
     use super::*;
     use crate::igloo::LayoutParams;
     use glam::Vec3;
+
+    /// Lambert's formula against the cosine summed over a fine subdivision of the triangle, in
+    /// double precision: small and large triangles, near the top and low over the horizon.
+    #[test]
+    fn projected_solid_angle_is_the_cosine_integral() {
+        use glam::DVec3;
+        let brute = |t: [DVec3; 3]| {
+            let n = 400;
+            let mut sum = 0.0;
+            // n² small triangles of the barycentric grid: each its solid angle (Van Oosterom
+            // and Strackee) times the cosine at its centroid.
+            let at = |i: usize, j: usize| {
+                t[0] + (t[1] - t[0]) * (i as f64 / n as f64) + (t[2] - t[0]) * (j as f64 / n as f64)
+            };
+            let omega = |a: DVec3, b: DVec3, c: DVec3| {
+                let (a, b, c) = (a.normalize(), b.normalize(), c.normalize());
+                let num = a.dot(b.cross(c)).abs();
+                let den = 1.0 + a.dot(b) + b.dot(c) + c.dot(a);
+                2.0 * num.atan2(den)
+            };
+            for i in 0..n {
+                for j in 0..n - i {
+                    let (a, b, c) = (at(i, j), at(i + 1, j), at(i, j + 1));
+                    sum += omega(a, b, c) * ((a + b + c) / 3.0).normalize().z;
+                    if i + j + 1 < n {
+                        let d = at(i + 1, j + 1);
+                        sum += omega(b, d, c) * ((b + d + c) / 3.0).normalize().z;
+                    }
+                }
+            }
+            sum
+        };
+        for (centre, size) in [
+            (Vec3::new(0.3, -0.2, 1.0), 0.8),
+            (Vec3::new(3.9, 0.5, 0.7), 0.1),
+            (Vec3::new(-2.0, 3.0, 0.4), 1.5),
+            (Vec3::new(0.1, 0.1, 4.0), 0.05),
+        ] {
+            let tri = [
+                centre + Vec3::new(size, 0.0, 0.1 * size),
+                centre + Vec3::new(-0.5 * size, 0.8 * size, 0.0),
+                centre + Vec3::new(-0.3 * size, -0.9 * size, -0.1 * size),
+            ];
+            let poly = clip_polygon_above(tri).unwrap();
+            let got = projected_solid_angle(&poly);
+            let want = brute(tri.map(|v| v.as_dvec3()));
+            assert!(
+                (got / want - 1.0).abs() < 1e-4,
+                "{centre} {size}: {got} vs {want}"
+            );
+        }
+    }
 
     /// Per face, the outline integral of a clipped triangle equals the face-by-face integral of
     /// [`polygon_coverage`]: triangles near and far, crossing the horizon, holding the top,

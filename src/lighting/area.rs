@@ -204,7 +204,9 @@ mod tests {
             }],
             ..Default::default()
         };
-        let p = ShadingPoint::surface(Vec3::ZERO, Vec3::Y);
+        // Along a strand the faces hold its solid angle (a surface's faces hold its cosine's
+        // integral: `lighting::tests::area_light_lights_a_surface_by_its_own_cosine`).
+        let p = ShadingPoint::strand(Vec3::ZERO, Vec3::Y, None);
         let expect = 4.0 * (0.25f32 / 1.5f32.sqrt()).atan();
         let got = total_power(&layout, p, &light);
         assert!(

@@ -27,8 +27,8 @@ mod environment;
 pub use area::{AreaLight, DistantLight, Emitter};
 pub use environment::{lat_long_direction, lat_long_uv, luminance, EnvironmentMap};
 
-use crate::coverage::polygon_coverage;
-use crate::igloo::Layout;
+use crate::coverage::{polygon_coverage, projected_solid_angle};
+use crate::igloo::{FaceGeometry, Layout};
 use crate::projection::{flip, Frame};
 use crate::visibility::{clip_polygon_above, Options, PointKind, ShadingPoint};
 use crate::Error;
@@ -187,21 +187,49 @@ impl Lighting {
             out.fill(Vec3::ZERO);
             (environment, vec![1.0; n])
         };
+        // At a surface point a light's part of a face enters its radiance in proportion to its
+        // solid angle, which gives a Lambertian surface the face's mean cosine over that part
+        // instead of the part's own: far off for a small light low over the surface (a light
+        // of 1.4 degrees at 10 degrees up, inside one face of 256, lit it by a third too
+        // much). So the faces a light covers in part are scaled together until the light
+        // gives exactly its `∫ cos θ dω` (Lambert's formula, over its triangles); the faces it
+        // covers whole are exact as they are.
+        let mut covered = if self.area.is_empty() {
+            Vec::new()
+        } else {
+            vec![0.0f32; n]
+        };
+        let mut touched = Vec::new();
         for light in &self.area {
+            let mut lambert = 0.0f64;
             emitter_triangles(&light.emitter, point.position, &mut |tri| {
                 let local = tri.map(|v| frame.to_local(v - point.position));
                 for h in 0..hemispheres {
                     let t = if h == 0 { local } else { local.map(flip) };
-                    if let Some(poly) = clip_polygon_above(t) {
-                        polygon_coverage(layout, &poly, &mut |face, omega| {
-                            let i = h * f + face;
-                            let c = omega / faces[face].solid_angle;
-                            open[i] -= c.min(open[i]);
-                            out[i] += light.radiance * c;
-                        });
-                    }
+                    let Some(poly) = clip_polygon_above(t) else {
+                        continue;
+                    };
+                    lambert += projected_solid_angle(&poly);
+                    polygon_coverage(layout, &poly, &mut |face, omega| {
+                        let i = h * f + face;
+                        if covered[i] == 0.0 {
+                            touched.push(i);
+                        }
+                        covered[i] += omega / faces[face].solid_angle;
+                    });
                 }
             });
+            let partial = match point.kind {
+                PointKind::Surface => partial_scale(&touched, &covered, faces, lambert),
+                PointKind::Strand { .. } => 1.0,
+            };
+            for &i in &touched {
+                let c = std::mem::take(&mut covered[i]);
+                open[i] -= c.min(open[i]);
+                let c = if c < 1.0 - OPEN_SNAP { c * partial } else { c };
+                out[i] += light.radiance * c;
+            }
+            touched.clear();
         }
         for ((o, e), &open) in out.iter_mut().zip(&environment).zip(&open) {
             // A face the lights cover whole keeps a few ulps of open fraction from the rounding
@@ -273,6 +301,28 @@ impl Lighting {
             }
             Environment::Map(map) => map.faces_into(layout, frame, hemispheres, out),
         }
+    }
+}
+
+/// The factor on the coverage of the faces a light covers in part (`touched`, the faces it
+/// meets at a surface point, and `covered`, the fraction of each it covers) that makes them
+/// give its own `∫ cos θ dω` (`lambert`): what is left of it past the faces covered whole, over
+/// what the partly covered ones give at their mean cosine. 1 where none is covered in part.
+fn partial_scale(touched: &[usize], covered: &[f32], faces: &[FaceGeometry], lambert: f64) -> f32 {
+    let (mut whole, mut part) = (0.0f64, 0.0f64);
+    for &i in touched {
+        let c = covered[i];
+        let cosine = f64::from(c * faces[i].vector_integral.z);
+        match c < 1.0 - OPEN_SNAP {
+            true => part += cosine,
+            false => whole += cosine,
+        }
+    }
+    let rest = lambert - whole;
+    if part > 0.0 && rest > 0.0 {
+        (rest / part) as f32
+    } else {
+        1.0
     }
 }
 
@@ -386,6 +436,69 @@ mod tests {
                     .sum();
                 let err = ((got - want) / want).abs().max_element();
                 assert!(err < 1e-3, "{degrees}° at point {i}: {got} vs {want}");
+            }
+        }
+    }
+
+    /// A small rectangle light low over a surface lights it by its own `∫ cos θ dω`
+    /// (Lambert's formula over its corners, in double precision), not by the mean cosine of
+    /// the faces it falls in; a larger one too, across many faces.
+    #[test]
+    fn area_light_lights_a_surface_by_its_own_cosine() {
+        let opts = Options::default();
+        let mut faces = Vec::new();
+        for f in [64, 256] {
+            let layout = Layout::new(LayoutParams::new(f)).unwrap();
+            let mut out = vec![Vec3::ZERO; f as usize];
+            for (degrees, size) in [
+                (3.0f32, 0.1f32),
+                (10.0, 0.1),
+                (20.0, 0.1),
+                (45.0, 0.1),
+                (10.0, 1.0),
+            ] {
+                let e = degrees.to_radians();
+                let centre = Vec3::new(e.cos() * 0.6, e.sin(), e.cos() * 0.8) * 4.0;
+                let normal = -centre.normalize();
+                let half_u = normal.cross(Vec3::Y).normalize() * (0.5 * size);
+                let half_v = normal.cross(half_u).normalize() * (0.5 * size);
+                let lighting = Lighting {
+                    area: vec![AreaLight {
+                        emitter: Emitter::Rect {
+                            center: centre,
+                            half_u,
+                            half_v,
+                            normal,
+                        },
+                        radiance: Vec3::new(3.0, 2.0, 1.0),
+                    }],
+                    ..Default::default()
+                };
+                let corners = [-1.0, 1.0, 1.0, -1.0]
+                    .into_iter()
+                    .zip([-1.0, -1.0, 1.0, 1.0])
+                    .map(|(a, b)| (centre + half_u * a + half_v * b).as_dvec3().normalize())
+                    .collect::<Vec<_>>();
+                let mut lambert = 0.0;
+                for i in 0..4 {
+                    let (a, b) = (corners[i], corners[(i + 1) % 4]);
+                    lambert += a.dot(b).acos() * a.cross(b).normalize().y;
+                }
+                let want = 3.0 * (0.5 * lambert).abs();
+                for i in 0..20 {
+                    let point =
+                        ShadingPoint::surface(Vec3::new(i as f32 * 1e-6, 0.0, 0.0), Vec3::Y);
+                    lighting.incident(&layout, point, &opts, &mut out).unwrap();
+                    crate::scene::face_directions_into(&layout, point, &opts, &mut faces);
+                    let got: f32 = (faces.iter().zip(&out))
+                        .map(|(g, l)| l.x * g.vector_integral.y)
+                        .sum();
+                    let err = (f64::from(got) / want - 1.0).abs();
+                    assert!(
+                        err < 2e-3,
+                        "F = {f}, {degrees}°, size {size}: {got} vs {want}"
+                    );
+                }
             }
         }
     }

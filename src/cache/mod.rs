@@ -101,8 +101,9 @@ pub struct CacheOptions {
     /// in brackets): under AO 1 gave 0.00109 (0.00085), 2 0.00098, 4 (the default) 0.00088,
     /// 8 0.00085; under the area light 1 gave 0.00252 (0.0024), 4 0.00184, 8 0.00174; the
     /// curly ball under the area light 0.00253 and 0.00216 at 4 (0.0022); for 5% to 30% more
-    /// time at 4. Strand records gained less from a finer igloo (F = 512 took the hair's part
-    /// of the error from 0.00140 to 0.00137, in 1.5 times their time).
+    /// time at 4. Strand records gained little from a finer igloo: at twice the faces (with
+    /// surface records at twice too) the image's upper part, mostly hair, went from 0.00140 to
+    /// 0.00137.
     pub surface_face_factor: u32,
     /// Where the 8 lattice records around a strand sample differ by more than this fraction
     /// of the brightest, the sample reads records along its own strand instead: 0 (the
@@ -864,9 +865,10 @@ impl Cache {
     /// channel (9 values over their largest magnitude, the scale, as `i16` of [`I16`], after
     /// the scale as `f32`); for a strand (see [`STRAND_HEADER`]) its scale, its total and
     /// whether it is grey, then per bin the mean `V · L` over the scale (RGB, or one value
-    /// where every bin is grey: white light), and with [`CacheOptions::keep_visibility`] per pair of bins the mean `V`, then the
-    /// ratio `(mean √V)² / mean V` (in `[0, 1]`: 1 where the pair's faces are all one
-    /// value), hemisphere 0's then 1's. The codes are [`store`]'s.
+    /// where every bin is grey: white light), and with [`CacheOptions::keep_visibility`] per
+    /// pair of bins the mean `V`, then the ratio `(mean √V)² / mean V` (in `[0, 1]`: 1 where
+    /// the pair's faces are all one value), hemisphere 0's then 1's. The codes are
+    /// [`store`]'s.
     fn compute(
         &self,
         point: ShadingPoint,

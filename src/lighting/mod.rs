@@ -331,12 +331,11 @@ fn partial_scale(touched: &[usize], covered: &[f32], faces: &[FaceGeometry], lam
 /// nothing below a surface point's horizon.
 ///
 /// At a surface point the mean is weighted by the cosine to the normal (the frame's axis):
-/// `power cos θ_d / ∫ cos θ dω` over the face, so that a Lambertian surface receives the delta's
-/// own `power cos θ_d`. The plain mean `power / Ω` (right for light spread evenly over the face)
-/// would give it the face's mean cosine instead, wherever in the face the delta lies: a sun low
-/// over the ground, in a ring between 5° and 10° of elevation, lit it by up to twice as much or
-/// half. Along a strand the plain mean is kept: a fiber's response is not a cosine about its
-/// axis.
+/// `power cos θ_d / ∫ cos θ dω` over the face, so that a Lambertian surface receives the
+/// delta's own `power cos θ_d`. The plain mean `power / Ω` (right for light spread evenly over
+/// the face) would give it the face's mean cosine instead, wherever in the face the delta lies:
+/// for a sun 5° up in a ring from 5° to 10°, half as much again. Along a strand the plain mean
+/// is kept: a fiber's response is not a cosine about its axis.
 fn add_delta(
     layout: &Layout,
     frame: &Frame,

@@ -751,8 +751,8 @@ void igloo_cache_options_default(struct IglooCacheOptions *out);
  * the cache knows which samples are strands), a `cache_options->size` this library does not
  * know, `azimuth_bins` 0, `refine` above 8, a negative or NaN `contrast` or
  * `strand_contrast`, a `surface_face_factor` of 0, above 16 or whose product with the
- * layout's faces is above 65,536, or a `density_beyond` on a scene without a density grid; `IGLOO_ERROR_PANIC` on an internal bug.
- * Thread-safe.
+ * layout's faces is above 65,536, or a `density_beyond` on a scene without a density grid;
+ * `IGLOO_ERROR_PANIC` on an internal bug. Thread-safe.
  *
  * # Safety
  * `scene`, `layout` and `lighting` must be NULL or live; `options` NULL or a readable options

@@ -12,9 +12,9 @@
 //! buffers against the main thread's reads after `pthread_join`, the buffers' reuse between
 //! calls, and the library's allocations and frees on 16 threads. The library's internal
 //! synchronisation is invisible to it: the cache's record store, which copies bytes into and
-//! out of its arenas (intercepted memcpy) under a Rust lock, would read as racing, and is
-//! suppressed by name (`ffi/tests/tsan.supp`, nothing else); its seeded race
-//! (`sanitizers.rs`) shows it reports a real one.
+//! out of its arenas (intercepted memcpy) and grows its tables (malloc and free) under a Rust
+//! lock, would read as racing, and is suppressed by name (`ffi/tests/tsan.supp`, nothing
+//! else); its seeded race (`sanitizers.rs`) shows it reports a real one.
 
 mod common;
 

@@ -200,6 +200,7 @@ impl Lighting {
             vec![0.0f32; n]
         };
         let mut touched = Vec::new();
+        let surface = matches!(point.kind, PointKind::Surface);
         for light in &self.area {
             let mut lambert = 0.0f64;
             emitter_triangles(&light.emitter, point.position, &mut |tri| {
@@ -209,7 +210,9 @@ impl Lighting {
                     let Some(poly) = clip_polygon_above(t) else {
                         continue;
                     };
-                    lambert += projected_solid_angle(&poly);
+                    if surface {
+                        lambert += projected_solid_angle(&poly);
+                    }
                     polygon_coverage(layout, &poly, &mut |face, omega| {
                         let i = h * f + face;
                         if covered[i] == 0.0 {
@@ -219,9 +222,9 @@ impl Lighting {
                     });
                 }
             });
-            let partial = match point.kind {
-                PointKind::Surface => partial_scale(&touched, &covered, faces, lambert),
-                PointKind::Strand { .. } => 1.0,
+            let partial = match surface {
+                true => partial_scale(&touched, &covered, faces, lambert),
+                false => 1.0,
             };
             for &i in &touched {
                 let c = std::mem::take(&mut covered[i]);

@@ -1,9 +1,10 @@
 //! Figure 5: whole images at 16 samples per pixel, igloo through its cache and a query per
 //! sample, and the Embree estimator at a ladder of ray counts, each against a converged Embree
-//! image with the same primary samples (1,024 rays a sample, 16,384 a pixel, a sequence of rays
-//! independent of the ladder's). The reference is rendered once and kept under the bench's
-//! scratch directory, with the command that made it; a different command (scene, size, the
-//! host's sample count) renders it again.
+//! image with the same primary samples (four times the ladder's top rung: 1,024 rays a sample,
+//! 16,384 a pixel, or 4,096 under an area light; a sequence of rays independent of the
+//! ladder's). The reference is rendered once and kept under the bench's scratch directory,
+//! with the command that made it; a different command (scene, size, the host's sample count,
+//! rays) renders it again.
 
 use crate::process::{self, RenderTiming, Tools};
 use crate::report::Row;
@@ -12,13 +13,28 @@ use std::path::{Path, PathBuf};
 
 /// Samples per pixel of every image.
 const SPP: u32 = 16;
-/// Rays per sample of the reference: four times the ladder's top rung, so that its own noise
-/// is half of that rung's, and under a light (where noise is most of the error) the ladder's
-/// errors and igloo's stand clear of it.
-const REFERENCE_RAYS: u32 = 1024;
-/// The Embree estimator's ladder, rays per sample. Every rung's error, like igloo's, is measured
-/// against the same reference and so holds the reference's own noise.
-const LADDER: [u32; 4] = [4, 16, 64, 256];
+/// How the Embree estimator is measured in one case: its ladder of rays per sample, and the
+/// reference's rays per sample, four times the top rung, so that the reference's own noise is
+/// half of that rung's and the ladder's errors and igloo's stand clear of it. Every rung's
+/// error, like igloo's, is measured against the same reference and so holds its noise.
+#[derive(Clone, Copy)]
+pub struct Ladder {
+    rungs: &'static [u32],
+    reference: u32,
+}
+
+/// Under AO and a map with a sun: the ladder crosses the cache's error (AO), or no affordable
+/// rung would (the sun's noise).
+const LADDER: Ladder = Ladder {
+    rungs: &[4, 16, 64, 256],
+    reference: 1024,
+};
+/// Under an area light the cache's error lies below Embree's at 256 rays a sample: one rung
+/// more, and a reference of four times it.
+const LIT_LADDER: Ladder = Ladder {
+    rungs: &[4, 16, 64, 256, 1024],
+    reference: 4096,
+};
 /// The reference's sequence of rays (`--rays-seed`), independent of the ladder's (0).
 const REFERENCE_SEED: u32 = 1;
 
@@ -29,6 +45,7 @@ const ONCE: &str = "--multiple-scattering";
 pub struct Case {
     pub name: String,
     pub args: Vec<String>,
+    pub ladder: Ladder,
 }
 
 /// The cases that can run here: the built-in ball under AO, the area light and an HDR map,
@@ -36,19 +53,22 @@ pub struct Case {
 /// render the fiber scattering once (`--multiple-scattering off`), as the Embree estimator
 /// does, so that the errors compare visibility and lighting, not the light between fibers.
 pub fn cases(straight: Option<PathBuf>, environment: Option<PathBuf>) -> Vec<Case> {
-    let case = |name: &str, args: &[&str]| Case {
+    let case = |name: &str, args: &[&str], ladder: Ladder| Case {
         name: name.to_string(),
         args: args.iter().map(|a| a.to_string()).collect(),
+        ladder,
     };
     let mut cases = vec![
-        case("built-in ball, AO", &["--lighting", "ao"]),
+        case("built-in ball, AO", &["--lighting", "ao"], LADDER),
         case(
             "built-in ball, area light",
             &["--lighting", "area", ONCE, "off"],
+            LIT_LADDER,
         ),
         case(
             "curly ball, area light",
             &["--scene", "curly", "--lighting", "area", ONCE, "off"],
+            LIT_LADDER,
         ),
     ];
     if let Some(env) = environment {
@@ -56,6 +76,7 @@ pub fn cases(straight: Option<PathBuf>, environment: Option<PathBuf>) -> Vec<Cas
         cases.push(case(
             "built-in ball, StinsonBeach.hdr",
             &["--lighting", &arg, ONCE, "off"],
+            LADDER,
         ));
     }
     if let Some(hair) = straight {
@@ -63,6 +84,7 @@ pub fn cases(straight: Option<PathBuf>, environment: Option<PathBuf>) -> Vec<Cas
         cases.push(case(
             "straight.hair, AO",
             &["--scene", &scene, "--lighting", "ao"],
+            LADDER,
         ));
     }
     cases
@@ -120,7 +142,13 @@ fn errors(image: &Path, r: &Image) -> Result<(f64, f64), String> {
 }
 
 /// The reference of `base`, rendered unless a kept one was made by the same command.
-fn reference(tools: &Tools, base: &[String], dir: &Path, key: &str) -> Result<PathBuf, String> {
+fn reference(
+    tools: &Tools,
+    base: &[String],
+    rays: u32,
+    dir: &Path,
+    key: &str,
+) -> Result<PathBuf, String> {
     let image = dir.join(format!("{key}-reference.exr"));
     let stamp = dir.join(format!("{key}-reference.txt"));
     let mut args = base.to_vec();
@@ -129,7 +157,7 @@ fn reference(tools: &Tools, base: &[String], dir: &Path, key: &str) -> Result<Pa
             "--estimator",
             "embree",
             "--rays",
-            &REFERENCE_RAYS.to_string(),
+            &rays.to_string(),
             "--rays-seed",
             &REFERENCE_SEED.to_string(),
         ]
@@ -149,8 +177,8 @@ fn reference(tools: &Tools, base: &[String], dir: &Path, key: &str) -> Result<Pa
 /// The rows of one case at `size`.
 pub fn rows(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Vec<Row> {
     let figure = format!(
-        "5. {SPP}-spp image, {}, {w}x{h}: mean abs error per pixel (over 8x8 blocks) against Embree at {REFERENCE_RAYS} rays a sample with the same primary samples; whole process, wall",
-        case.name
+        "5. {SPP}-spp image, {}, {w}x{h}: mean abs error per pixel (over 8x8 blocks) against Embree at {} rays a sample with the same primary samples; whole process, wall",
+        case.name, case.ladder.reference
     );
     match measure(tools, case, (w, h)) {
         Ok(row) => vec![Row { figure, ..row }],
@@ -183,7 +211,8 @@ fn measure(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Result<Row, String
         ]
         .map(String::from),
     );
-    let reference = load(&reference(tools, &base, &dir, &key)?)?;
+    let rays = case.ladder.reference;
+    let reference = load(&reference(tools, &base, rays, &dir, &key)?)?;
     let cached = render(
         tools,
         &base,
@@ -199,7 +228,7 @@ fn measure(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Result<Row, String
     let (e_cache, b_cache) = errors(&cached.image, &reference)?;
     let (e_per, b_per) = errors(&per_sample.image, &reference)?;
     let mut ladder = Vec::new();
-    for rays in LADDER {
+    for &rays in case.ladder.rungs {
         let r = render(
             tools,
             &base,
@@ -230,10 +259,14 @@ fn measure(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Result<Row, String
             "; Embree at the cache's error (log-log interpolated): {t:.1} s, {:.1}x the cache's time",
             t / cached.timing.wall
         ),
-        None => format!(
-            "; Embree does not reach the cache's error by {} rays a sample",
-            LADDER[LADDER.len() - 1]
-        ),
+        None => match ladder.last() {
+            Some(&(rays, _, _, t)) => format!(
+                "; Embree does not reach the cache's error by {rays} rays a sample, which took \
+                 {:.1}x the cache's time",
+                t / cached.timing.wall
+            ),
+            None => String::new(),
+        },
     };
     Ok(Row {
         figure: String::new(),

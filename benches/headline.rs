@@ -18,8 +18,8 @@
 //!    error is below Embree's at 256), with Embree's time at the cache's error. The converged
 //!    images (four times the top rung: 1,024 or 4,096 rays a sample) are kept under the target
 //!    directory and rendered again only when their command changes (the first run renders
-//!    them: 1 to 13 minutes each at 120x90 on 2 cores, up to about 12 under an area light,
-//!    about seven times that at 320x240).
+//!    them: 1 to 13 minutes each at 120x90 on 2 cores, about 18 for the built-in ball under
+//!    the area light, about seven times that at 320x240).
 //!
 //! Run: `cargo bench --bench headline --features embree` (the paper's 720x486 and 2,000
 //! accuracy points; about two hours on a busy 2-core machine, and the references) or add

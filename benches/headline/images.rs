@@ -13,28 +13,25 @@ use std::path::{Path, PathBuf};
 
 /// Samples per pixel of every image.
 const SPP: u32 = 16;
-/// How the Embree estimator is measured in one case: its ladder of rays per sample, and the
-/// reference's rays per sample, four times the top rung, so that the reference's own noise is
-/// half of that rung's and the ladder's errors and igloo's stand clear of it. Every rung's
-/// error, like igloo's, is measured against the same reference and so holds its noise.
+/// The Embree estimator's ladder in one case, rays per sample. Every rung's error, like
+/// igloo's, is measured against the same reference and so holds the reference's own noise.
 #[derive(Clone, Copy)]
-pub struct Ladder {
-    rungs: &'static [u32],
-    reference: u32,
+pub struct Ladder(&'static [u32]);
+
+impl Ladder {
+    /// Rays per sample of the reference: four times the top rung, so that its own noise is
+    /// half of that rung's, and the ladder's errors and igloo's stand clear of it.
+    fn reference(self) -> u32 {
+        4 * self.0.last().copied().unwrap_or(1)
+    }
 }
 
 /// Under AO and a map with a sun: the ladder crosses the cache's error (AO), or no affordable
 /// rung would (the sun's noise).
-const LADDER: Ladder = Ladder {
-    rungs: &[4, 16, 64, 256],
-    reference: 1024,
-};
+const LADDER: Ladder = Ladder(&[4, 16, 64, 256]);
 /// Under an area light the cache's error lies below Embree's at 256 rays a sample: one rung
-/// more, and a reference of four times it.
-const LIT_LADDER: Ladder = Ladder {
-    rungs: &[4, 16, 64, 256, 1024],
-    reference: 4096,
-};
+/// more.
+const LIT_LADDER: Ladder = Ladder(&[4, 16, 64, 256, 1024]);
 /// The reference's sequence of rays (`--rays-seed`), independent of the ladder's (0).
 const REFERENCE_SEED: u32 = 1;
 
@@ -178,7 +175,8 @@ fn reference(
 pub fn rows(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Vec<Row> {
     let figure = format!(
         "5. {SPP}-spp image, {}, {w}x{h}: mean abs error per pixel (over 8x8 blocks) against Embree at {} rays a sample with the same primary samples; whole process, wall",
-        case.name, case.ladder.reference
+        case.name,
+        case.ladder.reference()
     );
     match measure(tools, case, (w, h)) {
         Ok(row) => vec![Row { figure, ..row }],
@@ -211,7 +209,7 @@ fn measure(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Result<Row, String
         ]
         .map(String::from),
     );
-    let rays = case.ladder.reference;
+    let rays = case.ladder.reference();
     let reference = load(&reference(tools, &base, rays, &dir, &key)?)?;
     let cached = render(
         tools,
@@ -228,7 +226,7 @@ fn measure(tools: &Tools, case: &Case, (w, h): (u32, u32)) -> Result<Row, String
     let (e_cache, b_cache) = errors(&cached.image, &reference)?;
     let (e_per, b_per) = errors(&per_sample.image, &reference)?;
     let mut ladder = Vec::new();
-    for &rays in case.ladder.rungs {
+    for &rays in case.ladder.0 {
         let r = render(
             tools,
             &base,

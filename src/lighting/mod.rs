@@ -72,6 +72,12 @@ pub struct Lighting {
 /// light's coverage of a face it covers whole falls short of 1 by a few ulps.
 const OPEN_SNAP: f32 = 1e-6;
 
+/// Whether a light's coverage `c` of a face is the whole face (up to [`OPEN_SNAP`]): the
+/// faces Lambert's correction leaves as they are.
+fn covered_whole(c: f32) -> bool {
+    c >= 1.0 - OPEN_SNAP
+}
+
 impl Lighting {
     /// Ambient occlusion lighting: a constant white environment of radiance 1.
     pub fn ambient() -> Lighting {
@@ -180,13 +186,15 @@ impl Lighting {
         // lights are summed apart and the environment's open fraction added at the end: taking
         // the hidden part off a bright environment as each light comes left rounding errors
         // of that environment's size, and a negative radiance where a light covers the face.
-        let (environment, mut open): (Vec<Vec3>, Vec<f32>) = if self.area.is_empty() {
-            (Vec::new(), Vec::new())
-        } else {
-            let environment = out.to_vec();
-            out.fill(Vec3::ZERO);
-            (environment, vec![1.0; n])
-        };
+        // Per face, the fraction the light at hand covers (see below).
+        let (environment, mut open, mut covered): (Vec<Vec3>, Vec<f32>, Vec<f32>) =
+            if self.area.is_empty() {
+                (Vec::new(), Vec::new(), Vec::new())
+            } else {
+                let environment = out.to_vec();
+                out.fill(Vec3::ZERO);
+                (environment, vec![1.0; n], vec![0.0; n])
+            };
         // At a surface point a light's part of a face enters its radiance in proportion to its
         // solid angle, which gives a Lambertian surface the face's mean cosine over that part
         // instead of the part's own: far off for a small light low over the surface (a light
@@ -194,11 +202,6 @@ impl Lighting {
         // much). So the faces a light covers in part are scaled together until the light
         // gives exactly its `∫ cos θ dω` (Lambert's formula, over its triangles); the faces it
         // covers whole are exact as they are.
-        let mut covered = if self.area.is_empty() {
-            Vec::new()
-        } else {
-            vec![0.0f32; n]
-        };
         let mut touched = Vec::new();
         let surface = matches!(point.kind, PointKind::Surface);
         for light in &self.area {
@@ -229,7 +232,7 @@ impl Lighting {
             for &i in &touched {
                 let c = std::mem::take(&mut covered[i]);
                 open[i] -= c.min(open[i]);
-                let c = if c < 1.0 - OPEN_SNAP { c * partial } else { c };
+                let c = if covered_whole(c) { c } else { c * partial };
                 out[i] += light.radiance * c;
             }
             touched.clear();
@@ -316,9 +319,9 @@ fn partial_scale(touched: &[usize], covered: &[f32], faces: &[FaceGeometry], lam
     for &i in touched {
         let c = covered[i];
         let cosine = f64::from(c * faces[i].vector_integral.z);
-        match c < 1.0 - OPEN_SNAP {
-            true => part += cosine,
-            false => whole += cosine,
+        match covered_whole(c) {
+            true => whole += cosine,
+            false => part += cosine,
         }
     }
     let rest = lambert - whole;

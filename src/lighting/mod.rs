@@ -319,9 +319,10 @@ fn partial_scale(touched: &[usize], covered: &[f32], faces: &[FaceGeometry], lam
     for &i in touched {
         let c = covered[i];
         let cosine = f64::from(c * faces[i].vector_integral.z);
-        match covered_whole(c) {
-            true => whole += cosine,
-            false => part += cosine,
+        if covered_whole(c) {
+            whole += cosine;
+        } else {
+            part += cosine;
         }
     }
     let rest = lambert - whole;
